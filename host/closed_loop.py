@@ -10,6 +10,12 @@ With L = 0 (the default) the command computed at step k is applied over [t_k, t_
 Engines are chosen by name (:data:`ENGINES`): ``golden`` is :class:`host.engines.GoldenEngine`;
 ``verilator`` and ``icarus`` are :class:`sim.engines.RTLEngine` on that simulator, imported only
 when asked for.
+
+One vehicle: the engine's configuration (``engine.cfg.vehicle``, see :class:`hw.config.ArrayConfig`)
+is the vehicle the kernel and its RTL were built for; :func:`fly` takes it from there for the
+controller (actuator limits, hover input, cost reference) and for the plant, and refuses a vehicle
+argument that differs from it. The plant's deliberate mismatch is ``plant.mass_scale`` /
+``plant.inertia_scale`` of the scenario, relative to that vehicle.
 """
 
 import time
@@ -18,12 +24,14 @@ from dataclasses import dataclass
 import numpy as np
 from tqdm import tqdm
 
+from hw.config import ArrayConfig
 from hw.kernel.quadrotor import QuadrotorParams
 
 from .mppi import MPPIController
 from .plant import Plant, hover_state
 
-__all__ = ["ENGINES", "engine_class", "check_engine_name", "open_engine", "Flight", "fly", "flight_metrics", "SETTLE_RADIUS_M"]
+__all__ = ["ENGINES", "engine_class", "check_engine_name", "open_engine", "Flight", "engine_vehicle", "fly",
+           "flight_metrics", "SETTLE_RADIUS_M"]
 
 ENGINES = ("verilator", "icarus", "golden")
 #: Position error below which the vehicle counts as settled (m).
@@ -70,6 +78,7 @@ class Flight:
     nonfinite : (K,) non-finite costs per batch.   effective_samples : (K,).
     fine_t_s, fine_positions : (M+1,), (M+1, 3) position after every plant sub-step (collision check).
     initial_command : (4,) the hover input applied before the first command and taken as u_{-1}.
+    vehicle : the vehicle flown (the engine's ``cfg.vehicle``): model, controller and plant.
     """
 
     t_s: np.ndarray
@@ -84,10 +93,37 @@ class Flight:
     initial_command: np.ndarray
     batches_without_finite_cost: int
     wall_time_s: float
+    vehicle: QuadrotorParams = QuadrotorParams()
 
 
-def fly(scenario, engine, vehicle=QuadrotorParams(), progress=True, label=None):
-    """Fly ``scenario`` with MPPI on ``engine``; returns a :class:`Flight`."""
+def engine_vehicle(engine, vehicle=None):
+    """The vehicle ``engine`` was built for (its ``cfg.vehicle``), checked against ``vehicle`` if given.
+
+    Raises
+    ------
+    ValueError
+        The engine has no array configuration, its model is not the quadrotor (the plant is one), or
+        ``vehicle`` differs from the engine's (both are named).
+    """
+    cfg = getattr(engine, "cfg", None)
+    if not isinstance(cfg, ArrayConfig):
+        raise ValueError(f"engine {type(engine).__name__} has no ArrayConfig 'cfg'; the flight takes the vehicle "
+                         "from the engine's configuration")
+    if cfg.model != "quadrotor":
+        raise ValueError(f"the closed loop flies a quadrotor; engine {type(engine).__name__} computes model "
+                         f"{cfg.model!r}")
+    if vehicle is not None and vehicle != cfg.vehicle:
+        raise ValueError(f"engine {type(engine).__name__} ({cfg.tag}) was built for vehicle {cfg.vehicle!r}, "
+                         f"not for the requested vehicle {vehicle!r}")
+    return cfg.vehicle
+
+
+def fly(scenario, engine, vehicle=None, progress=True, label=None):
+    """Fly ``scenario`` with MPPI on ``engine``; returns a :class:`Flight`.
+
+    The vehicle is the engine's (:func:`engine_vehicle`); ``vehicle``, if given, must be that same one.
+    """
+    vehicle = engine_vehicle(engine, vehicle)
     controller = MPPIController(engine, scenario.cost_params(vehicle), scenario.mppi_config(), vehicle)
     plant = Plant(vehicle, scenario.plant_config())
     period = plant.substeps(scenario["timing.control_period_s"])
@@ -127,7 +163,8 @@ def fly(scenario, engine, vehicle=QuadrotorParams(), progress=True, label=None):
                   nonfinite=np.array(nonfinite, dtype=int), effective_samples=np.array(ess),
                   fine_t_s=np.arange(len(fine)) * sub_s, fine_positions=np.array(fine),
                   initial_command=initial_command,
-                  batches_without_finite_cost=controller.batches_without_finite_cost, wall_time_s=wall)
+                  batches_without_finite_cost=controller.batches_without_finite_cost, wall_time_s=wall,
+                  vehicle=vehicle)
 
 
 def box_clearance(positions, lo, hi, radius_m):
@@ -155,14 +192,15 @@ def _mean_or_none(values):
     return float(values.mean()) if len(values) else None
 
 
-def flight_metrics(scenario, flight, engine_name, vehicle=QuadrotorParams()):
-    """Scores of a flight (a JSON-ready dict).
+def flight_metrics(scenario, flight, engine_name, vehicle=None):
+    """Scores of a flight (a JSON-ready dict); ``vehicle`` defaults to the one flown (``flight.vehicle``).
 
     ``input_total_variation``: sum over control steps of |u_k - u_{k-1}| (u_{-1} the hover input),
     per channel in its own unit (N, N m), and ``total_normalized``: the sum over channels of each
     channel's variation divided by its actuator range (u_max - u_min), dimensionless.
     ``min_clearance_m`` over every plant sub-step (see :func:`box_clearance`); ``None`` without obstacle.
     """
+    vehicle = flight.vehicle if vehicle is None else vehicle
     target = np.asarray(scenario["target"])
     error = np.linalg.norm(flight.states[:, 0:3] - target, axis=1)
     last = flight.t_s >= flight.t_s[-1] - 5.0

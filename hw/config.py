@@ -1,8 +1,16 @@
-"""Generation-time configuration of the rollout array."""
+"""Generation-time configuration of the rollout array: the one place shapes and the vehicle are checked."""
 
-from dataclasses import dataclass
+import hashlib
+import json
+from dataclasses import asdict, dataclass
 
-__all__ = ["ArrayConfig"]
+from hw.kernel import MODELS, get_model
+from hw.kernel.quadrotor import QuadrotorParams
+
+__all__ = ["ArrayConfig", "DEFAULT_VEHICLE", "vehicle_hash"]
+
+#: The vehicle of a configuration that names none (the AscTec Hummingbird, see :class:`QuadrotorParams`).
+DEFAULT_VEHICLE = QuadrotorParams()
 
 
 def _positive_int(name, value):
@@ -10,9 +18,19 @@ def _positive_int(name, value):
         raise ValueError(f"ArrayConfig {name} must be a positive integer, not {value!r}")
 
 
+def vehicle_hash(vehicle):
+    """8 hex digits of SHA-256 over every field of ``vehicle`` (JSON, sorted keys): stable across runs,
+    Python versions and machines, since the fields are Python floats, printed shortest-round-trip."""
+    text = json.dumps({"class": type(vehicle).__name__, **asdict(vehicle)}, sort_keys=True)
+    return hashlib.sha256(text.encode()).hexdigest()[:8]
+
+
 @dataclass(frozen=True)
 class ArrayConfig:
-    """Shape of the generated accelerator (the paper's Table I axes).
+    """Shape of the generated accelerator (the paper's Table I axes) and the vehicle it is built for.
+
+    Every field is checked here, once; the command line, the synthesis flow and the engines build an
+    ``ArrayConfig`` rather than checking shapes themselves.
 
     Parameters
     ----------
@@ -21,6 +39,18 @@ class ArrayConfig:
     stage_size : S, rollout iterations one stage performs by recirculation; must divide H.
     max_rollouts : NMAX, largest batch the on-chip input buffers hold.
     model : kernel name (see :data:`hw.kernel.MODELS`).
+    vehicle : :class:`QuadrotorParams`, the physical parameters folded into the quadrotor kernel's
+        constants (so into the RTL) and flown by the host's plant. Only a model with a
+        ``vehicle_type`` takes one; for the others (the double integrator, whose constants are fixed
+        in its class) it must stay :data:`DEFAULT_VEHICLE`, and it means nothing.
+
+    Raises
+    ------
+    ValueError
+        A shape value is not a positive integer, S does not divide H, the model is unknown, or a
+        non-default vehicle is given to a model without vehicle parameters.
+    TypeError
+        The vehicle is not of the model's vehicle type.
     """
 
     pipelines: int = 1
@@ -28,15 +58,23 @@ class ArrayConfig:
     stage_size: int = 1
     max_rollouts: int = 256
     model: str = "quadrotor"
+    vehicle: QuadrotorParams = DEFAULT_VEHICLE
 
     def __post_init__(self):
         for name in ("pipelines", "horizon", "stage_size", "max_rollouts"):
             _positive_int(name, getattr(self, name))
         if self.horizon % self.stage_size:
             raise ValueError(f"ArrayConfig stage_size {self.stage_size} must divide horizon {self.horizon}")
-        from hw.kernel import MODELS
         if self.model not in MODELS:
             raise ValueError(f"ArrayConfig model {self.model!r} unknown; expected one of {', '.join(MODELS)}")
+        vehicle_type = MODELS[self.model].vehicle_type
+        if vehicle_type is None:
+            if self.vehicle != DEFAULT_VEHICLE:
+                raise ValueError(f"ArrayConfig model {self.model!r} has no vehicle parameters; leave vehicle at its "
+                                 f"default, not {self.vehicle!r}")
+        elif not isinstance(self.vehicle, vehicle_type):
+            raise TypeError(f"ArrayConfig vehicle of model {self.model!r} must be a {vehicle_type.__name__}, "
+                            f"not {type(self.vehicle).__name__}")
 
     @property
     def stages(self):
@@ -49,6 +87,21 @@ class ArrayConfig:
         return self.pipelines / self.stage_size
 
     @property
+    def model_tag(self):
+        """The model's name, plus ``_v<vehicle hash>`` when the vehicle is not the default:
+        ``quadrotor`` or e.g. ``quadrotor_v3f2a9c1e``. Prefix of every generated module that holds
+        vehicle constants (datapaths, stages, pipelines), so two vehicles never share a module name."""
+        if self.vehicle == DEFAULT_VEHICLE:
+            return self.model
+        return f"{self.model}_v{vehicle_hash(self.vehicle)}"
+
+    @property
     def tag(self):
-        """Short deterministic name, e.g. ``p2_h6_s3_n64_quadrotor``."""
-        return f"p{self.pipelines}_h{self.horizon}_s{self.stage_size}_n{self.max_rollouts}_{self.model}"
+        """Short deterministic name, e.g. ``p2_h6_s3_n64_quadrotor`` (``..._quadrotor_v3f2a9c1e`` for a
+        non-default vehicle, see :attr:`model_tag`)."""
+        return f"p{self.pipelines}_h{self.horizon}_s{self.stage_size}_n{self.max_rollouts}_{self.model_tag}"
+
+    def build_model(self):
+        """The kernel this array computes: the model, built for this configuration's vehicle."""
+        takes_vehicle = MODELS[self.model].vehicle_type is not None
+        return get_model(self.model, self.vehicle if takes_vehicle else None)

@@ -3,8 +3,9 @@
 :class:`RTLEngine` builds the array's Verilog for an :class:`hw.config.ArrayConfig` (cached per
 configuration under ``build/``), starts the simulator once as a separate process running the
 :mod:`sim.bridge_tb` testbench, and sends it one batch per :meth:`RTLEngine.costs` call over a local
-socket, exactly as a host would talk to the accelerator over a bus. Same interface and same bits as
-:class:`host.engines.GoldenEngine`.
+socket, exactly as a host would talk to the accelerator over a bus. Same interface
+(:mod:`hw.engine_protocol`) and same bits as the golden engine; the RTL is built from the
+configuration's model and vehicle.
 """
 
 import secrets
@@ -16,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from hw.config import ArrayConfig
-from hw.kernel import get_model
+from hw.engine_protocol import EngineBase
 from hw.rollout import build_array
 
 from .runner import BUILD_ROOT, build, check_simulator, run_test
@@ -38,7 +39,7 @@ def build_array_sim(cfg, simulator):
     return design, build(simulator, files, design.top, build_dir), build_dir
 
 
-class RTLEngine:
+class RTLEngine(EngineBase):
     """Rollout costs from the simulated RTL array; a context manager (``with RTLEngine(cfg) as e:``).
 
     Parameters
@@ -53,9 +54,8 @@ class RTLEngine:
         check_simulator(simulator)
         if not 0 < ready_probability <= 1:
             raise ValueError(f"ready_probability must be in (0, 1], not {ready_probability!r}")
-        self.cfg = cfg
+        super().__init__(cfg)
         self.simulator = simulator
-        self.model = get_model(cfg.model)
         self.ready_probability = ready_probability
         self._seed = seed
         self.last_cycles = None            # cycles from start to done of the last batch
@@ -117,9 +117,8 @@ class RTLEngine:
         return self._request(msg)
 
     def costs(self, x0, u_seq, params):
-        """J (N,) float32 for x0 (nx,) float32, U (N, H, nu) float32 and a CostParams."""
-        from host.engines import check_batch
-        x0, u_seq = check_batch(self.cfg, self.model, x0, u_seq)
+        """J (N,) float32 for x0 (nx,) float32, U (N, H, nu) float32 and params (see :mod:`hw.engine_protocol`)."""
+        x0, u_seq, _ = self.check_batch(x0, u_seq, params)
         reply = self.run_batch(x0, u_seq, params)
         n = u_seq.shape[0]
         if "error_message" in reply or reply["error"]:
@@ -148,9 +147,3 @@ class RTLEngine:
             self._conn = None
         self._listener.close()
         self._tmp.cleanup()
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        self.close()

@@ -63,9 +63,9 @@ def test_bad_values_are_named_before_any_work(tmp_path):
         synth_core("foo", cache_dir=tmp_path)
     with pytest.raises(ValueError, match="from 0 to 4, not 9"):
         synth_core("add", 9, cache_dir=tmp_path)
-    with pytest.raises(ValueError, match="pipelines P must be an integer >= 1, not 0"):
+    with pytest.raises(ValueError, match="pipelines must be a positive integer, not 0"):
         check_shape(0, 25, 1)
-    with pytest.raises(ValueError, match="S=4 must divide the horizon H=25"):
+    with pytest.raises(ValueError, match="stage_size 4 must divide horizon 25"):
         check_shape(2, 25, 4)
     assert check_shape(2, 25, 5) == 5
     with pytest.raises(ValueError, match="count of m must be an integer >= 1"):

@@ -119,7 +119,8 @@ def run(args):
         all_metrics.append(metrics)
         flights.setdefault(name, []).append((f"{name}: {SYSTEMS[system][1]} ({engine})", flight, scenario))
     for name, runs in flights.items():
-        save_comparison_figures([(t, f) for t, f, _ in runs], runs[0][2], out, prefix=f"{name}_")
+        save_comparison_figures([(t, f) for t, f, _ in runs], runs[0][2], out, prefix=f"{name}_",
+                                vehicle=runs[0][1].vehicle)
     (out / "metrics.json").write_text(json.dumps({"timing": args.timing, "flights": all_metrics}, indent=2) + "\n")
     (out / "metrics.md").write_text(metrics_table(all_metrics, args.timing))
     print(metrics_table(all_metrics, args.timing))

@@ -93,7 +93,7 @@ def run(args):
     out_dir = args.out if args.out is not None else Path("build/runs") / scenario.name
     flight, metrics = fly_and_score(scenario, cfg, args.engine, progress=not args.quiet)
     title = f"{scenario.name}: {args.engine}, N = {scenario['rollouts']}"
-    paths = save_flight_figures(flight, scenario, out_dir, title=title)
+    paths = save_flight_figures(flight, scenario, out_dir, title=title, vehicle=flight.vehicle)
     paths += write_records(flight, metrics, scenario, out_dir)
     print(summary(metrics))
     print(f"wrote {', '.join(p.name for p in paths)} into {out_dir}")

@@ -7,17 +7,47 @@ All outputs leave together, :attr:`Datapath.latency` cycles after their inputs, 
 Static input groups (runtime parameters, constant while the datapath runs) and constants need no
 delay lines; values computed only from them count as static too and are settled
 :attr:`Datapath.static_settle_cycles` after the parameters change.
+
+NaN policy: every output carries either a number or the canonical NaN ``0x7FC00000``, as the golden
+model does (it canonicalises its outputs). Float cores return the canonical NaN already; an output
+that may carry another NaN pattern (see :func:`may_carry_noncanonical_nan`: an input passed through,
+``-x``, a ``where`` with such an operand) gets a NaN guard, combinational logic on the output port
+(exponent all ones and mantissa non-zero -> ``0x7FC00000``), which adds no cycle. A NaN constant on
+an output is folded to the canonical NaN when compiled.
 """
 
 from amaranth.hdl import Cat, Const, Module, Mux, Signal, Value
 from amaranth.lib import data, wiring
 from amaranth.lib.wiring import In, Out
 
-from hw.fp import make_core, resolve_latency
+from hw.fp import is_nan_bits, make_core, resolve_latency
+from hw.fp.float32 import CANONICAL_NAN, unpack
 
-from .graph import CORE_OPS
+from .graph import CORE_OPS, FLOAT_OPS
 
-__all__ = ["Datapath", "schedule"]
+__all__ = ["Datapath", "schedule", "may_carry_noncanonical_nan"]
+
+
+def may_carry_noncanonical_nan(graph):
+    """Per node, whether its float32 value can be a NaN other than ``0x7FC00000``.
+
+    Float-core results (``add``, ``sub``, ``mul``) cannot; inputs can (the host sends any bits);
+    ``neg`` can (it flips the sign of a NaN too, canonical or not); ``where`` can when either choice
+    can; a constant can when it is a non-canonical NaN. 1-bit values are ``False``.
+    """
+    flags = []
+    for node in graph.nodes:
+        if node.is_bool or node.op in FLOAT_OPS:
+            flags.append(False)
+        elif node.op == "input" or node.op == "neg":
+            flags.append(True)
+        elif node.op == "const":
+            flags.append(bool(is_nan_bits(node.value)) and node.value != CANONICAL_NAN)
+        elif node.op == "where":
+            flags.append(flags[node.args[1]] or flags[node.args[2]])
+        else:
+            raise AssertionError(node.op)
+    return flags
 
 
 def schedule(graph, latencies):
@@ -67,6 +97,7 @@ class Datapath(wiring.Component):
     latency : int, cycles from inputs to outputs.
     balance_bits : int, register bits spent in delay lines.
     static_settle_cycles : int, cycles parameters need before results that depend on them are right.
+    nan_guarded_outputs : tuple of ``(group, k)``, the outputs that get a NaN guard (module docstring).
     """
 
     def __init__(self, graph, latencies=None, core_factory=None):
@@ -81,6 +112,9 @@ class Datapath(wiring.Component):
         self.latency = max(out_ready, default=0)
         self.static_settle_cycles = settle
         self._taps = self._plan_delays()
+        noncanonical = may_carry_noncanonical_nan(graph)
+        self.nan_guarded_outputs = tuple((g, k) for g, idx in graph.outputs.items() for k, i in enumerate(idx)
+                                         if noncanonical[i] and graph.nodes[i].op != "const")
         self.balance_bits = sum((depth) * (1 if graph.nodes[p].is_bool else 32) for p, depth in self._taps.items())
         members = {g: In(data.ArrayLayout(32, len(idx))) for g, idx in graph.inputs.items()}
         members["i_valid"] = In(1)
@@ -107,11 +141,19 @@ class Datapath(wiring.Component):
                     depth[producer] = max(depth.get(producer, 0), d)
         return depth
 
+    @staticmethod
+    def _nan_guard(m, value, name):
+        """``value`` with any NaN replaced by ``0x7FC00000`` (combinational, no latency)."""
+        guarded = Signal(32, name=f"{name}_nan_guarded")
+        m.d.comb += guarded.eq(Mux(unpack(value).is_nan, CANONICAL_NAN, value))
+        return guarded
+
     def report(self):
         """Op counts by kind, latency, balancing register bits: a dict, printable as is."""
         return {"ops": self.graph.op_counts(), "latency_cycles": self.latency,
                 "balance_register_bits": self.balance_bits, "core_latencies": dict(self.latencies),
-                "static_settle_cycles": self.static_settle_cycles}
+                "static_settle_cycles": self.static_settle_cycles,
+                "nan_guarded_outputs": len(self.nan_guarded_outputs)}
 
     def elaborate(self, platform):
         m = Module()
@@ -160,10 +202,16 @@ class Datapath(wiring.Component):
                 value[node.index] = Mux(args[0], args[1], args[2])
             else:
                 raise AssertionError(node.op)
+        guarded = set(self.nan_guarded_outputs)
         for group, indices in self.graph.outputs.items():
             port = getattr(self, group)
             for k, i in enumerate(indices):
-                m.d.comb += port[k].eq(tap(i, self.latency))
+                out = tap(i, self.latency)
+                if nodes[i].op == "const" and bool(is_nan_bits(nodes[i].value)):
+                    out = Const(CANONICAL_NAN, 32)
+                elif (group, k) in guarded:
+                    out = self._nan_guard(m, out, f"{group}_{k}")
+                m.d.comb += port[k].eq(out)
         valid = self.i_valid
         for stage in range(self.latency):
             reg = Signal(name=f"valid_d{stage + 1}")

@@ -56,11 +56,15 @@ class Model(ABC):
     Attributes
     ----------
     name : str
+    vehicle_type : the frozen dataclass of physical parameters the constructor takes as its one
+        argument (e.g. :class:`~hw.kernel.quadrotor.QuadrotorParams`), or ``None`` for a model whose
+        constants are fixed in its class (constructed without arguments).
     state_names, input_names : tuple of str
     params : :class:`ParamLayout` of the runtime parameter vector.
     """
 
     name = "model"
+    vehicle_type = None
     state_names = ()
     input_names = ()
     params = ParamLayout(())

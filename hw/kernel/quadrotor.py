@@ -22,6 +22,7 @@ Algorithm 1 applies phi to x_{H-1}; that is an off-by-one, and we apply it to x_
 last input.
 """
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -70,15 +71,47 @@ class QuadrotorParams:
     u_max: tuple = (24.0, 1.0, 1.0, 0.19)
     radius_m: float = 0.17 + 0.05     # arm plus propeller margin, used to inflate obstacles
 
+    def __post_init__(self):
+        """Check every field and store numbers as Python floats and tuples of them, so that equal
+        vehicles compare, hash and print equal (``mass_kg=1`` and ``1.0`` are one vehicle)."""
+        def number(name, value, check, what):
+            if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)) \
+                    or not math.isfinite(value) or not check(value):
+                raise ValueError(f"QuadrotorParams {name} must be {what}, not {value!r}")
+            return float(value)
+
+        def numbers(name, value, n, check, what):
+            if isinstance(value, (str, bytes)) or not hasattr(value, "__len__") or len(value) != n:
+                raise ValueError(f"QuadrotorParams {name} must be {n} numbers, not {value!r}")
+            return tuple(number(name, v, check, what) for v in value)
+
+        positive, finite = (lambda v: v > 0), (lambda v: True)
+        fields = {"mass_kg": number("mass_kg", self.mass_kg, positive, "a finite number > 0"),
+                  "inertia_kg_m2": numbers("inertia_kg_m2", self.inertia_kg_m2, 3, positive, "finite numbers > 0"),
+                  "gravity_m_s2": number("gravity_m_s2", self.gravity_m_s2, finite, "a finite number"),
+                  "dt_s": number("dt_s", self.dt_s, positive, "a finite number > 0"),
+                  "u_min": numbers("u_min", self.u_min, len(INPUT_NAMES), finite, "finite numbers"),
+                  "u_max": numbers("u_max", self.u_max, len(INPUT_NAMES), finite, "finite numbers"),
+                  "radius_m": number("radius_m", self.radius_m, lambda v: v >= 0, "a finite number >= 0")}
+        for name, value in fields.items():
+            object.__setattr__(self, name, value)
+        if not all(lo <= hi for lo, hi in zip(self.u_min, self.u_max)):
+            raise ValueError(f"QuadrotorParams u_min {self.u_min} must not exceed u_max {self.u_max}")
+
     @property
     def hover_thrust_n(self):
         return self.mass_kg * self.gravity_m_s2
 
 
 class Quadrotor(Model):
-    """The quadrotor kernel; physical constants folded into float32 at construction."""
+    """The quadrotor kernel; the vehicle's physical constants folded into float32 at construction.
+
+    Build it from an array configuration with :meth:`hw.config.ArrayConfig.build_model`, so the
+    kernel, the generated RTL and the host's plant all use the configuration's one vehicle.
+    """
 
     name = "quadrotor"
+    vehicle_type = QuadrotorParams
     state_names = STATE_NAMES
     input_names = INPUT_NAMES
     params = PARAMS

@@ -3,7 +3,9 @@
 Modules, leaves first: float cores (``fp32_<op>_l<latency>``), the rollout and terminal datapaths
 (``<model>_rollout_dp``, ``<model>_terminal_dp``), the stage (``<model>_stage_s<S>_r<R>``), the
 terminal stage, the pipeline (``<model>_pipeline_k<K>_s<S>_r<R>``) and the top
-(``mppi_array_<tag>``). Only instance statements depend on P and K.
+(``mppi_array_<tag>``). Only instance statements depend on P and K. ``<model>`` is
+:attr:`hw.config.ArrayConfig.model_tag`: the model's name, with the vehicle's hash when the vehicle
+is not the default, since the datapaths hold the vehicle's constants.
 """
 
 from dataclasses import dataclass
@@ -12,7 +14,7 @@ from pathlib import Path
 from hw.dataflow import Datapath
 from hw.emit import ModuleLibrary
 from hw.fp import core_name, make_core
-from hw.kernel import get_model, trace_stages
+from hw.kernel import trace_stages
 
 from .array import RolloutArray
 from .pipeline import Pipeline
@@ -52,7 +54,7 @@ class ArrayDesign:
 
 def build_array(cfg, latencies=None):
     """Elaborate the array for ``cfg`` (an :class:`hw.config.ArrayConfig`) into an :class:`ArrayDesign`."""
-    model = get_model(cfg.model)
+    model, name = cfg.build_model(), cfg.model_tag
     rollout_graph, terminal_graph = trace_stages(model)
     lib = ModuleLibrary()
     core = lambda op, latency: lib.instance(core_name(op, latency), lambda: make_core(op, latency))
@@ -61,7 +63,7 @@ def build_array(cfg, latencies=None):
     R = -(-cfg.max_rollouts // cfg.pipelines)
     S, K = cfg.stage_size, cfg.stages
     nx, nu, n_p = model.nx, model.nu, model.params.size
-    dp_name, term_dp_name = f"{model.name}_rollout_dp", f"{model.name}_terminal_dp"
+    dp_name, term_dp_name = f"{name}_rollout_dp", f"{name}_terminal_dp"
 
     def make_stage():
         dp = lib.instance(dp_name, lambda: rollout_dp, separate=True)
@@ -71,12 +73,12 @@ def build_array(cfg, latencies=None):
         dp = lib.instance(term_dp_name, lambda: terminal_dp, separate=True)
         return TerminalStage(dp, terminal_dp.latency, nx, n_p, index_bits(R))
 
-    stage_name = f"{model.name}_stage_s{S}_r{R}"
-    pipe_name = f"{model.name}_pipeline_k{K}_s{S}_r{R}"
+    stage_name = f"{name}_stage_s{S}_r{R}"
+    pipe_name = f"{name}_pipeline_k{K}_s{S}_r{R}"
 
     def make_pipeline():
         stages = [lib.instance(stage_name, make_stage) for _ in range(K)]
-        terminal = lib.instance(f"{model.name}_terminal_r{R}", make_terminal)
+        terminal = lib.instance(f"{name}_terminal_r{R}", make_terminal)
         return Pipeline(stages, terminal, nx, nu, n_p, index_bits(R), S, R)
 
     pipes = [lib.instance(pipe_name, make_pipeline) for _ in range(cfg.pipelines)]

@@ -17,28 +17,18 @@ __all__ = ["ARRAY_VERILOG_DIR", "check_shape", "rollouts_per_cycle", "synth_arra
 ARRAY_VERILOG_DIR = Path(__file__).resolve().parents[2] / "build" / "synth" / "verilog"
 
 
-def _positive(name, value):
-    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-        raise ValueError(f"{name} must be an integer >= 1, not {value!r}")
-    return value
-
-
 def check_shape(pipelines, horizon, stage_size, max_rollouts=None):
-    """Check an array shape; return the number of stages per pipeline ``K = horizon / stage_size``.
+    """Check an array shape with :class:`hw.config.ArrayConfig` (the one validation); return the
+    number of stages per pipeline ``K = horizon / stage_size``.
 
     Raises
     ------
     ValueError
         A value is not a positive integer, or ``stage_size`` does not divide ``horizon``.
     """
-    _positive("Number of pipelines P", pipelines)
-    _positive("Horizon H", horizon)
-    _positive("Stage size S", stage_size)
-    if max_rollouts is not None:
-        _positive("Maximum rollouts N", max_rollouts)
-    if horizon % stage_size:
-        raise ValueError(f"Stage size S={stage_size} must divide the horizon H={horizon} (K = H / S stages)")
-    return horizon // stage_size
+    from hw.config import ArrayConfig
+    kwargs = {} if max_rollouts is None else {"max_rollouts": max_rollouts}
+    return ArrayConfig(pipelines=pipelines, horizon=horizon, stage_size=stage_size, **kwargs).stages
 
 
 def rollouts_per_cycle(pipelines, stage_size):
