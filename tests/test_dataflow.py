@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from hw.dataflow import Datapath, TraceError, trace, where
+from hw.dataflow.compile import may_carry_noncanonical_nan
 from hw.kernel import DoubleIntegrator, Quadrotor, trace_stages
 from hw.kernel.golden import rollout_costs
 
@@ -109,3 +110,58 @@ def test_stage_report():
     assert report["ops"]["mul"] == 73 and report["latency_cycles"] == 20
     assert report["balance_register_bits"] > 0
     assert Datapath(terminal).report()["latency_cycles"] < report["latency_cycles"]
+
+
+# ---- NaN policy: every output carries a number or 0x7FC00000, as the golden model does ----------------
+
+#: NaN patterns of both signs: quiet and signalling, payload in the low, middle and high bits.
+NAN_PAYLOADS = (0x7FC00000, 0xFFC00000, 0x7F800001, 0xFF800001, 0x7FA00005, 0xFFA00005, 0x7FC00001,
+                0xFFC12345, 0x7FFFFFFF, 0xFFFFFFFF, 0x7F812345, 0xFFBFFFFF)
+OTHER_BITS = (0x00000000, 0x80000000, 0x7F800000, 0xFF800000, 0x3F800000, 0xBF800000, 0x00000001, 0x807FFFFF)
+
+
+def nan_outputs(x, p):
+    """Outputs that are not float-core results (each may pass a NaN through unchanged), and two that are."""
+    return {"y": [-x[0],                               # sign flip of an input
+                  where(x[1] < x[2], x[0], x[3]),      # select between inputs
+                  x[3],                                # an input passed through
+                  -p[0], p[1],                         # parameters, flipped and passed through
+                  where(x[1] <= x[2], -x[1], p[0]),    # select between a flip and a parameter
+                  -np.float32(np.nan),                 # a NaN constant 0xFFC00000
+                  x[0] + x[1],                         # float cores: canonical already, no guard
+                  where(x[0] == x[1], x[0] * x[1], x[2] - x[3])]}
+
+
+def nan_vectors(n, rng):
+    """(x (n, 4), p (segments, 2), segment): about half the words are NaNs of assorted payloads."""
+    pool = np.array(NAN_PAYLOADS + OTHER_BITS, dtype=np.uint32)
+    x = rng.choice(pool, size=(n, 4))
+    numbers = rng.random((n, 4)) < 0.25
+    x[numbers] = rng.normal(0, 2, numbers.sum()).astype(np.float32).view(np.uint32)
+    p = rng.choice(pool, size=(8, 2)).astype(np.uint32)
+    return x, p, np.repeat(np.arange(8), -(-n // 8))[:n]
+
+
+def test_nan_guards_only_where_a_nan_can_pass():
+    graph = trace(nan_outputs, {"x": 4, "p": 2}, static=("p",))
+    assert Datapath(graph).nan_guarded_outputs == tuple(("y", k) for k in range(6))
+    for stage in trace_stages(Quadrotor()) + trace_stages(DoubleIntegrator()):   # kernels: float-core outputs only,
+        flags = may_carry_noncanonical_nan(stage)                                # so no guard and no extra logic
+        assert not any(flags[i] for indices in stage.outputs.values() for i in indices)
+
+
+def test_nan_outputs_canonical_on_verilator(record_property):
+    """Bit-exact against the golden model on NaN inputs of both signs and many payloads."""
+    from hw.fp import CANONICAL_NAN, is_nan_bits
+    from hw.kernel.golden import eval_stage
+    from sim.datapath import run_datapath
+    graph = trace(nan_outputs, {"x": 4, "p": 2}, static=("p",))
+    x, p, segment = nan_vectors(400, np.random.default_rng(11))
+    rtl = run_datapath(graph, "nan_policy_dp", {"x": x}, {"p": p}, segment, "verilator")["y"]
+    golden = np.concatenate([eval_stage(nan_outputs, x=x[segment == s], p=p[s])["y"] for s in range(8)])
+    bad = np.nonzero(np.any(rtl != golden, axis=1))[0]
+    assert len(bad) == 0, (f"{len(bad)} rows differ; row {bad[0]}: x {[hex(v) for v in x[bad[0]]]} "
+                           f"rtl {[hex(v) for v in rtl[bad[0]]]} golden {[hex(v) for v in golden[bad[0]]]}")
+    nans = is_nan_bits(golden)
+    assert np.all(golden[nans] == CANONICAL_NAN) and nans[:, :7].sum(axis=0).min() > 20   # NaNs reached every output
+    record_property("vectors", ("NaN-policy datapath on verilator", len(x)))
