@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 from hw.config import ArrayConfig
+from hw.kernel.quadrotor import QuadrotorParams
 from hw.rollout import ERR_BUSY, ERR_OVERFLOW, ERR_START, build_array
 from host.engines import GoldenEngine
 from host.mppi import CostParams
@@ -18,7 +19,8 @@ SMALL = ArrayConfig(pipelines=2, horizon=6, stage_size=3, max_rollouts=64)
 SHAPES = {
     "p2_h6_s3": SMALL,
     "p3_h4_s1": ArrayConfig(pipelines=3, horizon=4, stage_size=1, max_rollouts=16),   # S = 1
-    "p1_h3_s3": ArrayConfig(pipelines=1, horizon=3, stage_size=3, max_rollouts=8),    # S = H
+    "p1_h3_s3": ArrayConfig(pipelines=1, horizon=3, stage_size=3, max_rollouts=8,     # S = H, and a vehicle
+                            vehicle=QuadrotorParams(mass_kg=0.816)),                   # 20 % heavier
     "p1_h25_s5": ArrayConfig(pipelines=1, horizon=25, stage_size=5, max_rollouts=32),  # paper horizon
 }
 HOVER = np.array([0.1, -0.2, 0.3, 0, 0, 0, 1, 0, 0, 0, 0.05, 0, 0], dtype=np.float32)

@@ -1,11 +1,15 @@
 """End-to-end equivalence: MPPI flown on the simulated RTL and on the golden model, same seed, gives
 byte-identical command sequences and trajectories."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
 from host.closed_loop import fly, open_engine
+from host.plant import hover_state
 from host.scenario import load_scenario, parse_overrides
+from hw.kernel.quadrotor import QuadrotorParams
 
 pytestmark = pytest.mark.xdist_group("array_p2_h6_s3")   # beside test_array.py's tests of this shape
 
@@ -28,3 +32,35 @@ def test_rtl_and_golden_fly_identically(simulator, steps, record_property):
     assert golden.fine_positions.tobytes() == rtl.fine_positions.tobytes()
     assert np.linalg.norm(np.diff(golden.states[:, :3], axis=0), axis=1).sum() > 0   # it really flew
     record_property("vectors", (f"closed-loop steps on {simulator}", steps))
+
+
+HEAVY = QuadrotorParams(mass_kg=0.816)           # 20 % heavier than the default Hummingbird
+# tests/test_array.py's p1_h3_s3 shape, which is built for this vehicle too: no extra build.
+HEAVY_ARRAY = ["rollouts=8", "horizon=3", "array.pipelines=1", "array.stage_size=3", "duration_s=0.1"]
+
+
+@pytest.mark.xdist_group("array_p1_h3_s3")
+def test_non_default_vehicle_flies_identically_on_rtl(record_property):
+    """The RTL is built for the configuration's vehicle: its costs are the golden model's of that
+    vehicle bit for bit (and not the default vehicle's), the flights agree byte for byte, the module
+    names carry the vehicle's hash, and an engine of another vehicle is refused."""
+    scenario = load_scenario("reach", parse_overrides(HEAVY_ARRAY))
+    cfg = replace(scenario.array_config(), vehicle=HEAVY)
+    flights = {}
+    with open_engine("golden", cfg) as golden, open_engine("verilator", cfg) as rtl:
+        assert all(name.startswith(("fp32_", cfg.model_tag, f"mppi_array_{cfg.tag}")) for name in rtl.design.library.texts)
+        assert rtl.design.top == "mppi_array_p1_h3_s3_n8_quadrotor_v83cccdd0"
+        u = np.random.default_rng(2).normal(8.0, 2.0, (8, 3, 4)).astype(np.float32)
+        x0, params = hover_state().astype(np.float32), scenario.cost_params(HEAVY)
+        j_rtl = rtl.costs(x0, u, params).view(np.uint32)
+        assert np.array_equal(j_rtl, golden.costs(x0, u, params).view(np.uint32))
+        default = open_engine("golden", scenario.array_config()).costs(x0, u, params).view(np.uint32)
+        assert not np.array_equal(j_rtl, default)
+        for name, engine in (("golden", golden), ("verilator", rtl)):
+            flights[name] = fly(scenario, engine, progress=False)
+        with pytest.raises(ValueError, match="built for vehicle .*mass_kg=0.816.* requested vehicle .*mass_kg=0.68"):
+            fly(scenario, rtl, vehicle=QuadrotorParams(), progress=False)
+    assert flights["golden"].commands.tobytes() == flights["verilator"].commands.tobytes()
+    assert flights["golden"].states.tobytes() == flights["verilator"].states.tobytes()
+    assert flights["verilator"].vehicle == HEAVY and flights["verilator"].initial_command[0] == HEAVY.hover_thrust_n
+    record_property("vectors", ("closed-loop steps, heavy vehicle, verilator", len(flights["verilator"].commands)))

@@ -2,6 +2,7 @@
 
 import json
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -292,3 +293,97 @@ def test_cli_paper_golden_writes_the_comparison(tmp_path):
     for name in ("reach_trajectory_3d.png", "reach_position.png", "reach_inputs.png", "metrics.json",
                  "reach_gpu/metrics.json", "reach_accel/trajectory.npz"):
         assert (out / name).is_file(), name
+
+
+# ---- one vehicle: the engine's configuration -----------------------------------------------------------
+
+HEAVY = QuadrotorParams(mass_kg=0.816)           # the Hummingbird with 20 % more mass
+
+
+def test_vehicle_is_part_of_the_configuration():
+    assert ArrayConfig().vehicle == VEHICLE and ArrayConfig().tag == "p1_h25_s1_n256_quadrotor"   # default unchanged
+    heavy = ArrayConfig(vehicle=HEAVY)
+    assert heavy.model_tag == "quadrotor_v83cccdd0" and heavy.tag == "p1_h25_s1_n256_quadrotor_v83cccdd0"
+    assert ArrayConfig(vehicle=QuadrotorParams(mass_kg=0.816, inertia_kg_m2=[0.007, 0.007, 0.012])) == heavy
+    assert heavy.build_model().two_dt_over_m == np.float32(2 * 0.02 / 0.816)
+    assert ArrayConfig().build_model().two_dt_over_m == np.float32(2 * 0.02 / 0.68)
+    di = ArrayConfig(model="double_integrator")                 # a model without vehicle parameters
+    assert di.tag == "p1_h25_s1_n256_double_integrator" and di.build_model().name == "double_integrator"
+    with pytest.raises(ValueError, match="'double_integrator' has no vehicle parameters"):
+        ArrayConfig(model="double_integrator", vehicle=HEAVY)
+    with pytest.raises(TypeError, match="must be a QuadrotorParams, not tuple"):
+        ArrayConfig(vehicle=(0.68,))
+    with pytest.raises(ValueError, match="mass_kg must be a finite number > 0, not -1"):
+        QuadrotorParams(mass_kg=-1)
+    with pytest.raises(ValueError, match="u_min .* must not exceed u_max"):
+        QuadrotorParams(u_min=(30.0, -1.0, -1.0, -0.19))
+
+
+def test_golden_engine_computes_the_configured_vehicle():
+    scenario = load_scenario("reach", {"horizon": 5, "array.stage_size": 1, "rollouts": 8})
+    u = np.random.default_rng(1).normal(7.0, 1.0, (8, 5, 4)).astype(np.float32)
+    x0 = hover_state().astype(np.float32)
+    light = GoldenEngine(scenario.array_config()).costs(x0, u, scenario.cost_params())
+    heavy = GoldenEngine(replace(scenario.array_config(), vehicle=HEAVY)).costs(x0, u, scenario.cost_params())
+    assert not np.array_equal(light.view(np.uint32), heavy.view(np.uint32))
+
+
+def test_flight_takes_the_vehicle_from_the_engine():
+    """Model, controller and plant fly the engine's vehicle: re-flying the commands on a plant of that
+    vehicle gives the recorded states bit for bit, on the default vehicle's plant it does not."""
+    scenario = load_scenario("reach", {"duration_s": 0.1, "rollouts": 16})
+    with GoldenEngine(replace(scenario.array_config(), vehicle=HEAVY)) as engine:
+        flight = fly(scenario, engine, progress=False)
+        assert fly(scenario, engine, vehicle=HEAVY, progress=False).commands.tobytes() == flight.commands.tobytes()
+    assert flight.vehicle == HEAVY and flight.initial_command[0] == HEAVY.hover_thrust_n
+    for vehicle, same in ((HEAVY, True), (VEHICLE, False)):
+        plant, x, states = Plant(vehicle), hover_state(), [hover_state()]
+        for command in flight.commands:
+            x = plant.hold(x, command, 0.02)
+            states.append(x)
+        assert np.array_equal(np.array(states), flight.states) == same
+
+
+def test_flight_refuses_an_engine_of_another_vehicle():
+    scenario = load_scenario("reach", {"duration_s": 0.1, "rollouts": 16})
+    with GoldenEngine(scenario.array_config()) as engine:
+        with pytest.raises(ValueError, match=r"built for vehicle QuadrotorParams\(mass_kg=0\.68.*"
+                                             r"not for the requested vehicle QuadrotorParams\(mass_kg=0\.816"):
+            fly(scenario, engine, vehicle=HEAVY, progress=False)
+    with pytest.raises(ValueError, match="flies a quadrotor; .* model 'double_integrator'"):
+        fly(scenario, GoldenEngine(ArrayConfig(model="double_integrator")), progress=False)
+    with pytest.raises(ValueError, match="no ArrayConfig 'cfg'"):
+        fly(scenario, _FixedEngine(), progress=False)
+
+
+def test_batch_check_names_the_bad_parameter_vector():
+    engine = GoldenEngine(ArrayConfig(horizon=5, max_rollouts=4))
+    u = np.zeros((2, 5, 4), np.float32)
+    with pytest.raises(ValueError, match=r"shape \(54,\) for model 'quadrotor', not \(53,\)"):
+        engine.costs(np.zeros(13, np.float32), u, _Vector(np.zeros(53, np.float32)))
+    with pytest.raises(TypeError, match="must be float32, not float64"):
+        engine.costs(np.zeros(13, np.float32), u, _Vector(np.zeros(54)))
+    with pytest.raises(TypeError, match="to_vector"):
+        engine.costs(np.zeros(13, np.float32), u, np.zeros(54, np.float32))
+
+
+class _Vector:
+    def __init__(self, p):
+        self.p = p
+
+    def to_vector(self):
+        return self.p
+
+
+def test_layers_sim_never_imports_host():
+    """host -> sim -> hw: no module of sim/ (or hw/) imports host, at any depth of a function."""
+    import ast
+    from pathlib import Path
+    root = Path(__file__).resolve().parents[1]
+    for package, forbidden in (("sim", {"host"}), ("hw", {"host", "sim"})):
+        for path in (root / package).rglob("*.py"):
+            for node in ast.walk(ast.parse(path.read_text())):
+                names = [a.name for a in node.names] if isinstance(node, ast.Import) else \
+                    [node.module or ""] if isinstance(node, ast.ImportFrom) and not node.level else []
+                bad = [n for n in names if n.split(".")[0] in forbidden]
+                assert not bad, f"{path.relative_to(root)}:{node.lineno} imports {bad[0]}"
