@@ -357,7 +357,9 @@ def test_flight_refuses_an_engine_of_another_vehicle():
 
 
 def test_batch_check_names_the_bad_parameter_vector():
+    from hw.engine_protocol import Engine
     engine = GoldenEngine(ArrayConfig(horizon=5, max_rollouts=4))
+    assert isinstance(engine, Engine) and not isinstance(_FixedEngine(), Engine)
     u = np.zeros((2, 5, 4), np.float32)
     with pytest.raises(ValueError, match=r"shape \(54,\) for model 'quadrotor', not \(53,\)"):
         engine.costs(np.zeros(13, np.float32), u, _Vector(np.zeros(53, np.float32)))
