@@ -12,7 +12,7 @@ NaN policy: every output carries either a number or the canonical NaN ``0x7FC000
 model does (it canonicalises its outputs). Float cores return the canonical NaN already; an output
 that may carry another NaN pattern (see :func:`may_carry_noncanonical_nan`: an input passed through,
 ``-x``, a ``where`` with such an operand) gets a NaN guard, combinational logic on the output port
-(exponent all ones and mantissa non-zero -> ``0x7FC00000``), which adds no cycle. A NaN constant on
+(exponent all ones and fraction non-zero -> ``0x7FC00000``), which adds no cycle. A NaN constant on
 an output is folded to the canonical NaN when compiled.
 """
 
