@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 from tqdm import tqdm
 
-from hw.config import ArrayConfig
+from hw.config import DEFAULT_VEHICLE, ArrayConfig
 from hw.kernel.quadrotor import QuadrotorParams
 
 from .mppi import MPPIController
@@ -93,7 +93,7 @@ class Flight:
     initial_command: np.ndarray
     batches_without_finite_cost: int
     wall_time_s: float
-    vehicle: QuadrotorParams = QuadrotorParams()
+    vehicle: QuadrotorParams = DEFAULT_VEHICLE
 
 
 def engine_vehicle(engine, vehicle=None):
