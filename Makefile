@@ -52,9 +52,13 @@ synth: $(STAMP)
 bench: $(STAMP)
 	$(BIN)/python bench/array_bench.py
 
-## soak: >= 10 million random pairs per float op on Verilator (not part of make test)
+# Soak size: pairs per op (spread over every latency of its core) and which ops (default all six).
+SOAK_PAIRS ?= 100000000
+SOAK_OPS   ?=
+
+## soak: 10^8 random pairs per float op, every latency, through Verilator's C++ driver (not in make test)
 soak: $(STAMP)
-	$(BIN)/python bench/soak_fp.py
+	$(BIN)/python bench/soak_fp.py --pairs $(SOAK_PAIRS) $(if $(SOAK_OPS),--ops $(SOAK_OPS))
 
 clean:
 	rm -rf build

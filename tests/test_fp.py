@@ -1,7 +1,7 @@
 """Bit-exact tests of the float32 cores: RTL (via :func:`sim.fp.run_op`) against :data:`hw.fp.REFERENCE`.
 
 Every result is compared on all 32 bits as ``uint32``. Random vectors: :data:`RANDOM_PAIRS` per op per
-latency, a mix of every distribution in :mod:`fp_vectors`, seeded per (simulator, op, latency) from
+latency, a mix of every distribution in :mod:`hw.fp.vectors`, seeded per (simulator, op, latency) from
 :data:`SEED` (override with the environment variable ``FP_TEST_SEED``). Directed vectors run on both
 simulators at every latency tested.
 """
@@ -18,10 +18,11 @@ from amaranth.hdl import UnusedElaboratable
 
 import sim.fp
 import sim.runner
-from fp_vectors import CONSTRUCTED_CASES, NAMED_VALUES, RANDOM_KINDS, directed_pairs, mixed_pairs, random_pairs
+import sim.soak
+from hw.fp.vectors import CONSTRUCTED_CASES, NAMED_VALUES, RANDOM_KINDS, directed_pairs, mixed_pairs, random_pairs
 from hw.fp import (DEFAULT_LATENCY, MAX_LATENCY, OPS, REFERENCE, FloatAdd, FloatCompare, FloatMul,
                    assert_no_flush_to_zero, make_core)
-from hw.fp.reference import ref_add, ref_eq, ref_le, ref_lt, ref_mul
+from hw.fp.reference import ref_add, ref_eq, ref_le, ref_lt, ref_mul, ref_sub
 
 # The golden model is only golden with IEEE subnormals in this process.
 assert np.finfo(np.float32).smallest_subnormal != 0
@@ -264,3 +265,58 @@ def test_mixed_pairs_and_bad_arguments():
         random_pairs("gauss", 10, np.random.default_rng(1))
     with pytest.raises(ValueError, match="-1"):
         random_pairs("uniform", -1, np.random.default_rng(1))
+
+
+# --- the fast soak harness (sim.soak, the engine of make soak) -------------------------------------
+
+SOAK_OP = "add"
+SOAK_PAIRS = 200_000
+SOAK_GROUP = pytest.mark.xdist_group("soak_driver")   # one worker builds the driver, both tests use it
+
+
+@SOAK_GROUP
+def test_soak_driver_bit_exact(record_property):
+    """The C++ soak driver at the deepest pipeline: its results compared here, and through :func:`sim.soak.soak`
+    in several chunks (the overlapped path); both must see every result bit-exact."""
+    latency = MAX_LATENCY[SOAK_OP]
+    a, b = mixed_pairs(SOAK_PAIRS, np.random.default_rng([SEED, 100]))
+    with sim.soak.CoreDriver(SOAK_OP, latency) as driver:
+        rtl = driver.run(a, b)
+        assert np.array_equal(driver.run(a[:3], b[:3]), rtl[:3]), "a second chunk on one driver differs"
+    assert_bit_exact(SOAK_OP, a, b, rtl, latency, "the soak driver")
+    result = sim.soak.soak(SOAK_OP, latency, SOAK_PAIRS, np.random.default_rng([SEED, 101]), chunk=65_536)
+    assert (result.op, result.latency, result.pairs, result.mismatches) == (SOAK_OP, latency, SOAK_PAIRS, 0)
+    assert result.examples == () and result.seconds > 0
+    record_property("vectors", (f"verilator {SOAK_OP} soak driver", 2 * SOAK_PAIRS))
+
+
+@SOAK_GROUP
+def test_soak_counts_mismatches():
+    """Against a wrong reference (subtraction for addition) the soak counts the mismatches and keeps the
+    first ones in hex."""
+    latency = MAX_LATENCY[SOAK_OP]
+    result = sim.soak.soak(SOAK_OP, latency, 10_000, np.random.default_rng(SEED), chunk=4_096, reference=ref_sub)
+    expected = 0   # the soak draws its vectors chunk by chunk: recount the same way
+    rng = np.random.default_rng(SEED)
+    for n in (4_096, 4_096, 1_808):
+        a, b = mixed_pairs(n, rng)
+        expected += int(np.sum(ref_add(a, b) != ref_sub(a, b)))
+    assert result.mismatches == expected > 5_000
+    assert len(result.examples) == sim.soak.SHOWN_MISMATCHES
+    first = result.examples[0]
+    assert first.rtl == ref_add(np.array([first.a], np.uint32), np.array([first.b], np.uint32))[0] != first.ref
+    assert re.fullmatch(r"a=0x[0-9A-F]{8} b=0x[0-9A-F]{8} rtl=0x[0-9A-F]{8} ref=0x[0-9A-F]{8}", str(first))
+
+
+@pytest.mark.parametrize("args, error, named", [
+    pytest.param(dict(pairs=0), ValueError, "not 0", id="pairs-0"),
+    pytest.param(dict(chunk=-5), ValueError, "not -5", id="chunk--5"),
+    pytest.param(dict(pairs=1.5), ValueError, "not 1.5", id="pairs-1.5"),
+    pytest.param(dict(op="div"), ValueError, "'div'", id="op-div"),
+    pytest.param(dict(op="lt", latency=99), ValueError, "not 99", id="latency-99"),
+])
+def test_soak_rejects(args, error, named, monkeypatch):
+    monkeypatch.setattr(sim.soak, "build_driver", lambda *a, **k: pytest.fail("a driver was built for bad input"))
+    args = dict(op="add", latency=None, pairs=10, rng=np.random.default_rng(1)) | args
+    with pytest.raises(error, match=named):
+        sim.soak.soak(args.pop("op"), args.pop("latency"), args.pop("pairs"), args.pop("rng"), **args)

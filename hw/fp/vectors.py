@@ -1,4 +1,7 @@
-"""Operand pairs (uint32 binary32 bit patterns) for the bit-exact float32 core tests.
+"""Operand pairs (uint32 binary32 bit patterns) for checking the float32 cores bit for bit.
+
+Shared by the tests (``tests/test_fp.py``, through :func:`sim.fp.run_op`) and the soak
+(:mod:`sim.soak`, ``bench/soak_fp.py``); numpy only, so it lives beside :mod:`.reference`.
 
 Two sources:
 
