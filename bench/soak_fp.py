@@ -28,11 +28,12 @@ DEFAULT_PAIRS = 100_000_000
 
 def plan(ops, pairs, latencies=None):
     """``[(op, latency, pairs)]``: each op's ``pairs`` split as evenly as possible over ``latencies``
-    (default every latency of the op, 0 .. MAX_LATENCY), the first latencies taking the remainder;
+    (default every latency of the op, 0 .. MAX_LATENCY; duplicates dropped), the first latencies taking the remainder;
     latencies that would get no pair are left out."""
     rows = []
     for op in ops:
-        chosen = list(range(MAX_LATENCY[op] + 1)) if latencies is None else [resolve_latency(op, x) for x in latencies]
+        chosen = (list(range(MAX_LATENCY[op] + 1)) if latencies is None
+                  else sorted({resolve_latency(op, x) for x in latencies}))
         base, extra = divmod(pairs, len(chosen))
         rows += [(op, latency, base + (i < extra)) for i, latency in enumerate(chosen) if base + (i < extra)]
     return rows
