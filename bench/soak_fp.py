@@ -20,23 +20,10 @@ import time
 
 import numpy as np
 
-from hw.fp import MAX_LATENCY, OPS, assert_no_flush_to_zero, resolve_latency
-from sim.soak import DEFAULT_CHUNK, build_driver, soak
+from hw.fp import OPS, assert_no_flush_to_zero
+from sim.soak import DEFAULT_CHUNK, build_driver, plan, soak
 
 DEFAULT_PAIRS = 100_000_000
-
-
-def plan(ops, pairs, latencies=None):
-    """``[(op, latency, pairs)]``: each op's ``pairs`` split as evenly as possible over ``latencies``
-    (default every latency of the op, 0 .. MAX_LATENCY; duplicates dropped), the first latencies taking the remainder;
-    latencies that would get no pair are left out."""
-    rows = []
-    for op in ops:
-        chosen = (list(range(MAX_LATENCY[op] + 1)) if latencies is None
-                  else sorted({resolve_latency(op, x) for x in latencies}))
-        base, extra = divmod(pairs, len(chosen))
-        rows += [(op, latency, base + (i < extra)) for i, latency in enumerate(chosen) if base + (i < extra)]
-    return rows
 
 
 def parse_args(argv):

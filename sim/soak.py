@@ -16,18 +16,18 @@ import subprocess
 import time
 from collections import deque
 from pathlib import Path
-from typing import Callable, NamedTuple
+from typing import Callable, NamedTuple, NoReturn, Sequence
 
 import numpy as np
 
 from hw.emit import write_verilog
-from hw.fp import REFERENCE, assert_no_flush_to_zero, core_name, make_core, resolve_latency
+from hw.fp import MAX_LATENCY, REFERENCE, assert_no_flush_to_zero, core_name, make_core, resolve_latency
 from hw.fp.vectors import mixed_pairs
 
 from .runner import BUILD_ROOT, _locked, verilator_env
 
 __all__ = ["DRIVER_SOURCE", "DEFAULT_CHUNK", "SHOWN_MISMATCHES", "Mismatch", "SoakResult", "build_driver",
-           "CoreDriver", "soak"]
+           "CoreDriver", "soak", "plan"]
 
 #: The C++ main that clocks the core (read its header for the pipe protocol).
 DRIVER_SOURCE = Path(__file__).with_name("soak_driver.cpp")
@@ -39,7 +39,7 @@ SHOWN_MISMATCHES = 5
 _BUILD_TIMEOUT_S = 900
 
 
-def build_driver(op, latency=None):
+def build_driver(op: str, latency: int | None = None) -> Path:
     """Path of the soak executable for ``op``'s core at ``latency`` (``None``: default), built if stale.
 
     The core's Verilog is written by :func:`hw.emit.write_verilog` (the file :mod:`sim.fp` simulates);
@@ -69,7 +69,7 @@ def build_driver(op, latency=None):
     return binary
 
 
-def _check_operands(a, b):
+def _check_operands(a: np.ndarray, b: np.ndarray) -> None:
     for name, x in (("a", a), ("b", b)):
         if not isinstance(x, np.ndarray) or x.dtype != np.uint32 or x.ndim != 1:
             raise TypeError(f"Soak operand {name} must be a 1-D numpy array of dtype uint32, not "
@@ -87,20 +87,20 @@ class CoreDriver:
     would fill both pipes and deadlock.
     """
 
-    def __init__(self, op, latency=None):
+    def __init__(self, op: str, latency: int | None = None):
         self.op, self.latency = op, resolve_latency(op, latency)
         binary = build_driver(op, self.latency)
         self._process = subprocess.Popen([str(binary)], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
                                          stderr=subprocess.PIPE)
         self._pending = deque()
 
-    def __enter__(self):
+    def __enter__(self) -> "CoreDriver":
         return self
 
-    def __exit__(self, *exc_info):
+    def __exit__(self, *exc_info) -> None:
         self.close()
 
-    def close(self):
+    def close(self) -> None:
         """End the driver (closing its input ends it) and wait for it."""
         if self._process.poll() is None:
             self._process.stdin.close()
@@ -112,7 +112,7 @@ class CoreDriver:
         for stream in (self._process.stdout, self._process.stderr):
             stream.close()
 
-    def submit(self, a, b):
+    def submit(self, a: np.ndarray, b: np.ndarray) -> None:
         """Send ``a, b`` (1-D uint32 arrays of one length) to be simulated, one pair per cycle."""
         _check_operands(a, b)
         if len(self._pending) >= 1:
@@ -126,7 +126,7 @@ class CoreDriver:
             self._died()
         self._pending.append(a.size)
 
-    def result(self):
+    def result(self) -> np.ndarray:
         """Results (uint32, input order) of the oldest submitted chunk; waits for the simulation."""
         n = self._pending.popleft()
         raw = self._process.stdout.read(4 * n)
@@ -134,12 +134,12 @@ class CoreDriver:
             self._died()
         return np.frombuffer(raw, dtype="<u4").astype(np.uint32)
 
-    def run(self, a, b):
+    def run(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
         """Results of ``op`` on every pair, in one round trip."""
         self.submit(a, b)
         return self.result()
 
-    def _died(self):
+    def _died(self) -> NoReturn:
         self._process.wait(timeout=10)
         message = self._process.stderr.read().decode(errors="replace").strip()
         raise RuntimeError(f"soak driver for {core_name(self.op, self.latency)} stopped (exit "
@@ -154,7 +154,7 @@ class Mismatch(NamedTuple):
     rtl: int
     ref: int
 
-    def __str__(self):
+    def __str__(self) -> str:
         return f"a=0x{self.a:08X} b=0x{self.b:08X} rtl=0x{self.rtl:08X} ref=0x{self.ref:08X}"
 
 
@@ -167,15 +167,16 @@ class SoakResult(NamedTuple):
     pairs: int
     mismatches: int
     seconds: float
-    examples: tuple
+    examples: tuple[Mismatch, ...]
 
     @property
-    def pairs_per_s(self):
+    def pairs_per_s(self) -> float:
         return self.pairs / self.seconds if self.seconds > 0 else float("inf")
 
 
-def soak(op, latency, pairs, rng, *, chunk=DEFAULT_CHUNK, reference=None,
-         progress: Callable[[int, int], None] | None = None):
+def soak(op: str, latency: int | None, pairs: int, rng: np.random.Generator, *, chunk: int = DEFAULT_CHUNK,
+         reference: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None,
+         progress: Callable[[int, int], None] | None = None) -> SoakResult:
     """Check ``pairs`` random pairs of ``op`` at ``latency`` on Verilator against the reference.
 
     Parameters
@@ -227,3 +228,21 @@ def soak(op, latency, pairs, rng, *, chunk=DEFAULT_CHUNK, reference=None,
         seconds = time.monotonic() - start
     return SoakResult(op, latency, int(pairs), mismatches, seconds, tuple(examples))
 
+
+def plan(ops: Sequence[str], pairs: int, latencies: Sequence[int] | None = None) -> list[tuple[str, int, int]]:
+    """The soak's runs, ``[(op, latency, pairs)]``: each op's ``pairs`` split as evenly as possible over
+    ``latencies`` (default every latency its core accepts, 0 .. ``MAX_LATENCY[op]``; duplicates dropped),
+    the lower latencies taking the remainder; a latency that would get no pair is left out.
+
+    Raises ``ValueError`` naming an unknown op, a latency an op's core does not accept, or ``pairs < 1``.
+    """
+    if isinstance(pairs, bool) or not isinstance(pairs, (int, np.integer)) or pairs < 1:
+        raise ValueError(f"Soak pairs must be a positive integer, not {pairs!r}")
+    rows = []
+    for op in ops:
+        resolve_latency(op)                                   # names an unknown op
+        chosen = (list(range(MAX_LATENCY[op] + 1)) if latencies is None
+                  else sorted({resolve_latency(op, x) for x in latencies}))
+        base, extra = divmod(int(pairs), len(chosen))
+        rows += [(op, latency, base + (i < extra)) for i, latency in enumerate(chosen) if base + (i < extra)]
+    return rows

@@ -320,3 +320,15 @@ def test_soak_rejects(args, error, named, monkeypatch):
     args = dict(op="add", latency=None, pairs=10, rng=np.random.default_rng(1)) | args
     with pytest.raises(error, match=named):
         sim.soak.soak(args.pop("op"), args.pop("latency"), args.pop("pairs"), args.pop("rng"), **args)
+
+
+def test_soak_plan_spreads_pairs_over_every_latency():
+    rows = sim.soak.plan(OPS, 1_000_003)
+    for op in OPS:
+        mine = [(latency, n) for o, latency, n in rows if o == op]
+        assert [latency for latency, _ in mine] == list(range(MAX_LATENCY[op] + 1))
+        assert sum(n for _, n in mine) == 1_000_003 and max(n for _, n in mine) - min(n for _, n in mine) <= 1
+    assert sim.soak.plan(["lt"], 2, [2, 0, 0, 1]) == [("lt", 0, 1), ("lt", 1, 1)]
+    for args, named in [((["div"], 10), "'div'"), ((["lt"], 10, [3]), "not 3"), ((["add"], 0), "not 0")]:
+        with pytest.raises(ValueError, match=named):
+            sim.soak.plan(*args)
