@@ -6,10 +6,12 @@ stand-alone executable (one per ``(op, latency)``, under ``build/soak/``). :clas
 and exchanges chunks of operand pairs over pipes (binary uint32, protocol in the C++ file), and
 :func:`soak` checks ``pairs`` pairs from :func:`hw.fp.vectors.mixed_pairs` against
 :data:`hw.fp.REFERENCE` on all 32 bits, generating and checking the next chunk in Python while the
-driver simulates the current one (two processes, so two CPU cores stay busy).
+driver simulates the current one (two processes, so two CPU cores stay busy). Memory is bounded by
+the chunk size; time by the driver itself, which ends with an error as soon as a result is missing or
+late, so every chunk takes ``n + latency`` cycles at most. ::
 
->>> result = soak("mul", 2, 10_000_000, np.random.default_rng(1))
->>> result.mismatches, result.pairs_per_s
+    result = soak("mul", 2, 10_000_000, np.random.default_rng(1))
+    result.mismatches, result.pairs_per_s, result.examples     # examples: the first Mismatch rows
 """
 
 import subprocess
