@@ -46,7 +46,7 @@ def build_driver(op: str, latency: int | None = None) -> Path:
 
     The core's Verilog is written by :func:`hw.emit.write_verilog` (the file :mod:`sim.fp` simulates);
     Verilator compiles it with the driver into ``build/soak/<core_name>/Vsoak`` (``--prefix Vsoak``,
-    ``-DFP_LATENCY=<latency>``). Rebuilt when the Verilog or the driver source is newer than the
+    ``-DFP_LATENCY=<latency>``, the model and the driver at ``-O2`` instead of verilated.mk's ``-Os``). Rebuilt when the Verilog or the driver source is newer than the
     executable; a lock keeps parallel callers from building one directory twice.
     """
     latency = resolve_latency(op, latency)
@@ -61,7 +61,8 @@ def build_driver(op: str, latency: int | None = None) -> Path:
         verilator_env()
         command = ["verilator", "--cc", "--exe", "--build", "-j", "1", "--prefix", "Vsoak", "--top-module", name,
                    "-O3", "--x-assign", "0", "--x-initial", "0", "-Wno-fatal", "--Mdir", str(build_dir),
-                   "-CFLAGS", f"-O2 -DFP_LATENCY={latency}", str(source), str(DRIVER_SOURCE)]
+                   "-CFLAGS", f"-DFP_LATENCY={latency}", "-MAKEFLAGS", "OPT_FAST=-O2 OPT_GLOBAL=-O2",
+                   str(source), str(DRIVER_SOURCE)]
         log = build_dir / "build.log"
         with open(log, "w") as handle:
             done = subprocess.run(command, stdout=handle, stderr=subprocess.STDOUT, timeout=_BUILD_TIMEOUT_S)
