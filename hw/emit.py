@@ -5,6 +5,10 @@ adder 40 times. :class:`ModuleLibrary` instead emits a component the first time 
 asked for and hands back a :class:`BlackBox` with the same ports, which elaborates to an
 ``Instance`` of that module by name; parents built from black boxes therefore contain only their own
 logic, and the Verilog size no longer grows with the number of instances.
+
+The same split serves the lint (``sim.lint``): :func:`port_stub` turns a module into a port-only
+stand-in and :func:`instantiated` names the modules a text instantiates, so each distinct module is
+linted once, on its own, with its children as black boxes.
 """
 
 import re
@@ -15,7 +19,7 @@ from amaranth.hdl import ClockSignal, Instance, ResetSignal
 from amaranth.lib import wiring
 from amaranth.lib.wiring import In
 
-__all__ = ["to_verilog", "write_verilog", "BlackBox", "ModuleLibrary"]
+__all__ = ["to_verilog", "write_verilog", "port_stub", "instantiated", "BlackBox", "ModuleLibrary"]
 
 
 def to_verilog(component, name):
@@ -40,6 +44,42 @@ def _port_names(text, name):
     if match is None:
         raise RuntimeError(f"module {name} not found in its own Verilog")
     return {p.strip() for p in match.group(1).split(",") if p.strip()}
+
+
+def _module_body(text, name):
+    """The text of module ``name`` in ``text``, from its header to its ``endmodule``."""
+    match = re.search(rf"^module\s+{re.escape(name)}\s*\(.*?^endmodule\b", text, re.MULTILINE | re.DOTALL)
+    if match is None:
+        raise RuntimeError(f"module {name} not found in its own Verilog")
+    return match.group(0)
+
+
+def port_stub(text, name):
+    """Verilog of a port-only stand-in for module ``name`` of ``text``: its header and port declarations.
+
+    The parent of ``name`` can then be elaborated (pin names, widths and directions checked) without
+    elaborating ``name`` itself. The stub drives nothing and reads nothing, so the two warnings that
+    says by construction (outputs undriven, inputs unused) are switched off inside it.
+    """
+    body = _module_body(text, name)
+    header = re.match(r"module\s+\S+\s*\([^)]*\);", body).group(0)
+    ports = re.findall(r"^[ \t]*(?:input|output|inout)\b[^;]*;", body, re.MULTILINE)
+    return "\n".join([
+        f"// Port-only stand-in for {name} (generated for the lint; {name} is linted on its own).",
+        header,
+        "  /* verilator lint_off UNDRIVEN */",
+        "  /* verilator lint_off UNUSEDSIGNAL */",
+        *(f"  {port.strip()}" for port in ports),
+        "endmodule",
+        "",
+    ])
+
+
+def instantiated(text, names):
+    """The members of ``names`` (module names) that ``text`` instantiates, in first-use order."""
+    found = re.findall(r"^[ \t]+(\S+)[ \t]+\S+[ \t]*\($", text, re.MULTILINE)
+    names = set(names)
+    return list(dict.fromkeys(m for m in found if m in names))
 
 
 def _mark_hier_block(text, name):
@@ -109,6 +149,14 @@ class ModuleLibrary:
     def emit_top(self, component, name):
         """Emit a top-level component (which may contain black boxes of this library)."""
         self.add(name, to_verilog(component, name), component.signature)
+
+    def children(self, name):
+        """The modules of this library that module ``name`` instantiates directly."""
+        return instantiated(self.texts[name], self.texts.keys() - {name})
+
+    def stub(self, name):
+        """A port-only stand-in for module ``name`` (see :func:`port_stub`)."""
+        return port_stub(self.texts[name], name)
 
     def write(self, out_dir):
         """One file per module, ``out_dir/<module>.v``; returns the paths (dependencies first)."""
