@@ -59,7 +59,7 @@ def port_stub(text, name):
 
     The parent of ``name`` can then be elaborated (pin names, widths and directions checked) without
     elaborating ``name`` itself. The stub drives nothing and reads nothing, so the two warnings that
-    says by construction (outputs undriven, inputs unused) are switched off inside it.
+    gives by construction (outputs undriven, inputs unused) are switched off inside it.
     """
     body = _module_body(text, name)
     header = re.match(r"module\s+\S+\s*\([^)]*\);", body).group(0)
@@ -77,7 +77,7 @@ def port_stub(text, name):
 
 def instantiated(text, names):
     """The members of ``names`` (module names) that ``text`` instantiates, in first-use order."""
-    found = re.findall(r"^[ \t]+(\S+)[ \t]+\S+[ \t]*\($", text, re.MULTILINE)
+    found = re.findall(r"^[ \t]*([^\s(]+)[ \t]+[^\s(]+[ \t]*\(", text, re.MULTILINE)   # "<module> <instance> ("
     names = set(names)
     return list(dict.fromkeys(m for m in found if m in names))
 

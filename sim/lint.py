@@ -18,6 +18,9 @@ import resource
 import signal
 import subprocess
 import tempfile
+import threading
+import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -29,7 +32,7 @@ __all__ = ["WAIVERS", "TIME_LIMIT_S", "MEMORY_LIMIT_BYTES", "LintError", "LintRe
 
 WAIVERS = Path(__file__).with_name("lint.vlt")
 TIME_LIMIT_S = 120                   # per Verilator run; the largest module (a datapath) takes ~2 s
-MEMORY_LIMIT_BYTES = 3 * 2 ** 30     # address space per Verilator run; the largest module needs ~0.2 GB
+MEMORY_LIMIT_BYTES = 2 ** 30         # address space per Verilator run; every module here lints in 64 MiB
 
 
 class LintError(RuntimeError):
@@ -42,6 +45,8 @@ class LintReport:
 
     modules: list = field(default_factory=list)           # module names, in lint order
     warnings: dict = field(default_factory=dict)          # module name -> list of "%Warning-..." lines
+    seconds: dict = field(default_factory=dict)           # module name -> wall time of its Verilator run
+    peak_bytes: dict = field(default_factory=dict)        # module name -> peak resident memory of that run
 
     @property
     def count(self):
@@ -53,12 +58,6 @@ class LintReport:
         lines = [w for ws in self.warnings.values() for w in ws]
         more = len(lines) - limit
         return "\n".join(lines[:limit] + ([f"... and {more} more"] if more > 0 else []))
-
-
-def _limit_memory(memory_limit_bytes):
-    def preexec():
-        resource.setrlimit(resource.RLIMIT_AS, (memory_limit_bytes, memory_limit_bytes))
-    return preexec
 
 
 def unused_waiver(path, text):
@@ -74,38 +73,77 @@ def unused_waiver(path, text):
                    for a, b in zip(bounds, bounds[1:]) if b - a > 1)
 
 
-def lint(paths, top, *, waivers=(WAIVERS,), time_limit_s=TIME_LIMIT_S, memory_limit_bytes=MEMORY_LIMIT_BYTES):
-    """Lint Verilog file(s) whose top module is ``top``; return the unwaived ``%Warning`` lines.
+@dataclass(frozen=True)
+class _Run:
+    returncode: int
+    stderr: str
+    seconds: float
+    peak_bytes: int        # largest resident set of the process and the processes it waited for
+    timed_out: bool
 
-    Everything ``top`` instantiates must be among ``paths`` (stubs will do). ``waivers`` are Verilator
-    control files (``.vlt``), read before the sources; ``()`` lints with no waivers. Raises :class:`LintError` on a Verilator error, or when the
-    run takes longer than ``time_limit_s`` seconds or more than ``memory_limit_bytes`` of address space.
-    """
+
+def _run_bounded(cmd, time_limit_s, memory_limit_bytes):
+    """Run ``cmd`` in its own process group under an address-space limit; kill the group after the time limit."""
+    def limit_memory():
+        resource.setrlimit(resource.RLIMIT_AS, (memory_limit_bytes, memory_limit_bytes))
+    start = time.monotonic()
+    proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                            text=True, start_new_session=True, preexec_fn=limit_memory)
+    timed_out = threading.Event()
+
+    def kill():
+        timed_out.set()
+        os.killpg(proc.pid, signal.SIGKILL)   # the verilator script and verilator_bin below it
+    timer = threading.Timer(time_limit_s, kill)
+    timer.start()
+    try:
+        stderr = proc.stderr.read()
+        _, status, usage = os.wait4(proc.pid, 0)    # wait4, not wait: its rusage gives the peak memory
+    finally:
+        timer.cancel()
+        proc.stderr.close()
+    proc.returncode = os.waitstatus_to_exitcode(status)
+    return _Run(proc.returncode, stderr, time.monotonic() - start, usage.ru_maxrss * 1024, timed_out.is_set())
+
+
+def _lint_run(paths, top, waivers, time_limit_s, memory_limit_bytes):
     verilator_env()
     paths = [paths] if isinstance(paths, (str, os.PathLike)) else list(paths)
     cmd = ["verilator", "--lint-only", "-Wall", "-Wno-fatal", "--top-module", top,
            *map(str, waivers), *(str(Path(p).resolve()) for p in paths)]
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            start_new_session=True, preexec_fn=_limit_memory(memory_limit_bytes))
-    try:
-        _, stderr = proc.communicate(timeout=time_limit_s)
-    except subprocess.TimeoutExpired:
-        os.killpg(proc.pid, signal.SIGKILL)       # the verilator script and verilator_bin below it
-        proc.communicate()
+    run = _run_bounded(cmd, time_limit_s, memory_limit_bytes)
+    if run.timed_out:
         raise LintError(f"verilator lint of {top} exceeded its time limit of {time_limit_s} s "
-                        f"(raise sim.lint.TIME_LIMIT_S only if the module really is that large)") from None
-    lines = stderr.splitlines()
-    if any(s in stderr for s in ("bad_alloc", "Cannot allocate memory", "Out of memory", "out of memory")):
-        raise LintError(f"verilator lint of {top} exceeded its memory limit of "
-                        f"{memory_limit_bytes / 2 ** 30:.1f} GiB of address space")
+                        f"(sim.lint.TIME_LIMIT_S) and was stopped")
+    lines = run.stderr.splitlines()
+    limit = f"its memory limit of {memory_limit_bytes / 2 ** 20:.0f} MiB of address space (sim.lint.MEMORY_LIMIT_BYTES)"
+    if any(s in run.stderr for s in ("bad_alloc", "Cannot allocate memory", "ut of memory")):
+        raise LintError(f"verilator lint of {top} exceeded {limit}")
+    # The verilator script says "Command Failed" when verilator_bin died of a signal or could not start
+    # at all; under an address-space limit, both mean that the limit was too small for it.
+    if run.returncode < 0 or "%Error: Command Failed" in run.stderr:
+        first = next((line for line in lines if line.startswith("%Error")), f"exit status {run.returncode}")
+        raise LintError(f"verilator lint of {top} ended abnormally ({first[:80]}), most likely for exceeding {limit}")
     errors = [line for line in lines if line.startswith("%Error")]
-    if errors or proc.returncode != 0:
-        raise LintError(f"verilator lint of {top} failed (exit status {proc.returncode}):\n"
+    if errors or run.returncode != 0:
+        raise LintError(f"verilator lint of {top} failed (exit status {run.returncode}):\n"
                         + "\n".join(errors or lines[-20:]))
-    return [line for line in lines if line.startswith("%Warning")]
+    return [line for line in lines if line.startswith("%Warning")], run
 
 
-def lint_modules(paths, *, waivers=(WAIVERS,), **limits):
+def lint(paths, top, *, waivers=(WAIVERS,), time_limit_s=TIME_LIMIT_S, memory_limit_bytes=MEMORY_LIMIT_BYTES):
+    """Lint Verilog file(s) whose top module is ``top``; return the unwaived ``%Warning`` lines.
+
+    Everything ``top`` instantiates must be among ``paths`` (stubs will do). ``waivers`` are Verilator
+    control files (``.vlt``), read before the sources; ``()`` lints with no waivers. Raises
+    :class:`LintError` on a Verilator error, or when the run takes longer than ``time_limit_s``
+    seconds or more than ``memory_limit_bytes`` of address space.
+    """
+    return _lint_run(paths, top, waivers, time_limit_s, memory_limit_bytes)[0]
+
+
+def lint_modules(paths, *, waivers=(WAIVERS,), time_limit_s=TIME_LIMIT_S, memory_limit_bytes=MEMORY_LIMIT_BYTES,
+                 jobs=None):
     """Lint each distinct module of ``paths`` once, its children as port-only stubs; a :class:`LintReport`.
 
     ``paths`` are Verilog files named ``<module>.v`` (as :meth:`hw.emit.ModuleLibrary.write` and
@@ -113,7 +151,8 @@ def lint_modules(paths, *, waivers=(WAIVERS,), **limits):
     them. Files of the same module name must hold the same text (the float cores are written both into
     ``fp/`` and beside the array), and that module is linted once. ``waivers`` (control files) apply
     to every module, with :func:`unused_waiver` of its file beside them unless ``waivers`` is ``()``;
-    ``limits`` go to :func:`lint`.
+    the limits apply to each Verilator run, as in :func:`lint`; ``jobs`` runs at once (default: one
+    per CPU, at most 4), so the memory in use is at most ``jobs`` times that of the largest module.
     """
     files, texts = {}, {}
     for path in map(Path, paths):
@@ -122,19 +161,26 @@ def lint_modules(paths, *, waivers=(WAIVERS,), **limits):
             raise LintError(f"two different modules named {name}: {files[name]} and {path}")
         files.setdefault(name, path)
         texts[name] = text
-    report = LintReport()
+    jobs = jobs or min(4, os.cpu_count() or 1)
     with tempfile.TemporaryDirectory(prefix="mppi-lint-") as tmp:
-        stubs = {}
+        tmp = Path(tmp)
+        runs = []                                                  # (module, sources, control files)
         for name, path in files.items():
             children = instantiated(texts[name], texts.keys() - {name})
             for child in children:
-                if child not in stubs:
-                    stubs[child] = Path(tmp) / f"{child}.v"      # named after the module: no DECLFILENAME
-                    stubs[child].write_text(port_stub(texts[child], child))
+                stub = tmp / f"{child}.v"                          # named after the module: no DECLFILENAME
+                if not stub.exists():
+                    stub.write_text(port_stub(texts[child], child))
             own = list(waivers)
             if own:
-                own.append(Path(tmp) / f"{name}.unused.vlt")
+                own.append(tmp / f"{name}.unused.vlt")
                 own[-1].write_text("`verilator_config\n" + unused_waiver(path, texts[name]))
-            report.modules.append(name)
-            report.warnings[name] = lint([path, *(stubs[c] for c in children)], name, waivers=own, **limits)
+            runs.append((name, [path, *(tmp / f"{c}.v" for c in children)], own))
+        with ThreadPoolExecutor(jobs) as pool:
+            results = list(pool.map(lambda r: _lint_run(r[1], r[0], r[2], time_limit_s, memory_limit_bytes), runs))
+    report = LintReport()
+    for (name, _, _), (warnings, run) in zip(runs, results):
+        report.modules.append(name)
+        report.warnings[name] = warnings
+        report.seconds[name], report.peak_bytes[name] = run.seconds, run.peak_bytes
     return report

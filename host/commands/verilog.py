@@ -1,5 +1,7 @@
 """``mppi-accel verilog``: write the RTL (float cores and a rollout array) into ``build/verilog``."""
 
+import resource
+import sys
 import time
 from pathlib import Path
 
@@ -12,7 +14,9 @@ def register(sub):
     p.add_argument("--stage-size", type=int, default=1, help="S, iterations per stage; divides H (default 1)")
     p.add_argument("--max-rollouts", type=int, default=256, help="NMAX, largest batch (default 256)")
     p.add_argument("--model", default="quadrotor", help="kernel (default quadrotor)")
-    p.add_argument("--lint", action="store_true", help="run verilator --lint-only -Wall on the output")
+    p.add_argument("--lint", action="store_true",
+                   help="lint each distinct module with verilator --lint-only -Wall (children as stubs, waivers "
+                        "in sim/lint.vlt); exit status 1 on any warning outside the waivers")
     p.set_defaults(func=run)
 
 
@@ -34,10 +38,26 @@ def run(args):
         print(f"  {name:<44} {len(text.splitlines()):>6} lines")
     print(f"  rollout datapath latency {design.rollout_latency} cycles, stage loop {design.loop_cycles} cycles, "
           f"{cfg.rollouts_per_cycle:g} rollouts/cycle")
-    if args.lint:
-        from sim.lint import lint
-        warnings = sum(len(lint(path, path.stem)) for path in cores)
-        warnings += len(lint(files, design.top))
-        print(f"verilator --lint-only -Wall: 0 errors, {warnings} warnings")
+    status = _lint([*cores, *files]) if args.lint else 0
     print(f"done in {time.monotonic() - start:.1f} s")
+    return status
+
+
+def _lint(paths):
+    """Lint every distinct module of ``paths``; print the outcome; the exit status (1: any warning or error)."""
+    from sim.lint import WAIVERS, LintError, lint_modules
+    start = time.monotonic()
+    try:
+        report = lint_modules(paths)
+    except LintError as error:
+        print(f"mppi-accel verilog: lint failed: {error}", file=sys.stderr)
+        return 1
+    peak_mib = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
+    print(f"verilator --lint-only -Wall: {len(report.modules)} distinct modules, each on its own with its children "
+          f"as stubs, in {time.monotonic() - start:.1f} s (largest child process {peak_mib:.0f} MiB): "
+          f"{report.count} warnings outside {WAIVERS.name}")
+    if report.count:
+        print(f"mppi-accel verilog: {report.count} lint warnings outside the waivers:\n{report.summary()}",
+              file=sys.stderr)
+        return 1
     return 0
