@@ -38,7 +38,9 @@ STAGE_SIZE   ?= 1
 MAX_ROLLOUTS ?= 256
 SHAPE := --pipelines $(PIPELINES) --horizon $(HORIZON) --stage-size $(STAGE_SIZE) --max-rollouts $(MAX_ROLLOUTS)
 
-## verilog: write the RTL into build/verilog/ and lint it with verilator --lint-only -Wall
+## verilog: write the RTL into build/verilog/ and lint each distinct module on its own (verilator
+## --lint-only -Wall, its children as port-only stubs, in bounded time and memory); fails on any
+## warning outside the waivers in sim/lint.vlt
 verilog: $(STAMP)
 	$(BIN)/mppi-accel verilog --out build/verilog $(SHAPE) --lint
 

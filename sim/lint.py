@@ -28,10 +28,11 @@ from hw.emit import instantiated, port_stub
 
 from .runner import verilator_env
 
-__all__ = ["WAIVERS", "TIME_LIMIT_S", "MEMORY_LIMIT_BYTES", "LintError", "LintReport", "lint", "lint_modules"]
+__all__ = ["WAIVERS", "TIME_LIMIT_S", "MEMORY_LIMIT_BYTES", "LintError", "LintReport", "lint", "lint_modules",
+           "unused_waiver"]
 
 WAIVERS = Path(__file__).with_name("lint.vlt")
-TIME_LIMIT_S = 120                   # per Verilator run; the largest module (a datapath) takes ~2 s
+TIME_LIMIT_S = 120                   # per Verilator run; the largest module (a datapath) takes ~1 s
 MEMORY_LIMIT_BYTES = 2 ** 30         # address space per Verilator run; every module here lints in 64 MiB
 
 

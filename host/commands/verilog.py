@@ -1,6 +1,5 @@
 """``mppi-accel verilog``: write the RTL (float cores and a rollout array) into ``build/verilog``."""
 
-import resource
 import sys
 import time
 from pathlib import Path
@@ -52,10 +51,10 @@ def _lint(paths):
     except LintError as error:
         print(f"mppi-accel verilog: lint failed: {error}", file=sys.stderr)
         return 1
-    peak_mib = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
+    slowest = max(report.modules, key=report.seconds.get)
     print(f"verilator --lint-only -Wall: {len(report.modules)} distinct modules, each on its own with its children "
-          f"as stubs, in {time.monotonic() - start:.1f} s (largest child process {peak_mib:.0f} MiB): "
-          f"{report.count} warnings outside {WAIVERS.name}")
+          f"as stubs, in {time.monotonic() - start:.1f} s (largest run {max(report.peak_bytes.values()) / 2 ** 20:.0f}"
+          f" MiB, slowest {slowest} {report.seconds[slowest]:.1f} s): {report.count} warnings outside {WAIVERS.name}")
     if report.count:
         print(f"mppi-accel verilog: {report.count} lint warnings outside the waivers:\n{report.summary()}",
               file=sys.stderr)
