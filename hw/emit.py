@@ -6,9 +6,9 @@ asked for and hands back a :class:`BlackBox` with the same ports, which elaborat
 ``Instance`` of that module by name; parents built from black boxes therefore contain only their own
 logic, and the Verilog size no longer grows with the number of instances.
 
-The same split serves the lint (``sim.lint``): :func:`port_stub` turns a module into a port-only
-stand-in and :func:`instantiated` names the modules a text instantiates, so each distinct module is
-linted once, on its own, with its children as black boxes.
+The same split serves the lint (``sim.lint``): :func:`port_stub` turns an emitted module into a
+port-only stand-in and :func:`instantiated` names the modules a text instantiates, so each distinct
+module is linted once, on its own, with its children as black boxes.
 """
 
 import re
@@ -58,8 +58,8 @@ def port_stub(text, name):
     """Verilog of a port-only stand-in for module ``name`` of ``text``: its header and port declarations.
 
     The parent of ``name`` can then be elaborated (pin names, widths and directions checked) without
-    elaborating ``name`` itself. The stub drives nothing and reads nothing, so the two warnings that
-    gives by construction (outputs undriven, inputs unused) are switched off inside it.
+    elaborating ``name`` itself. The stub drives nothing and reads nothing; the two warnings that
+    follow from that (outputs undriven, inputs unused) are switched off inside it.
     """
     body = _module_body(text, name)
     header = re.match(r"module\s+\S+\s*\([^)]*\);", body).group(0)
@@ -149,14 +149,6 @@ class ModuleLibrary:
     def emit_top(self, component, name):
         """Emit a top-level component (which may contain black boxes of this library)."""
         self.add(name, to_verilog(component, name), component.signature)
-
-    def children(self, name):
-        """The modules of this library that module ``name`` instantiates directly."""
-        return instantiated(self.texts[name], self.texts.keys() - {name})
-
-    def stub(self, name):
-        """A port-only stand-in for module ``name`` (see :func:`port_stub`)."""
-        return port_stub(self.texts[name], name)
 
     def write(self, out_dir):
         """One file per module, ``out_dir/<module>.v``; returns the paths (dependencies first)."""

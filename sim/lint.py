@@ -79,7 +79,7 @@ class _Run:
     returncode: int
     stderr: str
     seconds: float
-    peak_bytes: int        # largest resident set of the process and the processes it waited for
+    peak_bytes: int        # largest resident set of the process and those it waited for (ru_maxrss)
     timed_out: bool
 
 
@@ -94,7 +94,10 @@ def _run_bounded(cmd, time_limit_s, memory_limit_bytes):
 
     def kill():
         timed_out.set()
-        os.killpg(proc.pid, signal.SIGKILL)   # the verilator script and verilator_bin below it
+        try:
+            os.killpg(proc.pid, signal.SIGKILL)   # the verilator script and verilator_bin below it
+        except ProcessLookupError:                # it ended just as the time ran out
+            pass
     timer = threading.Timer(time_limit_s, kill)
     timer.start()
     try:
