@@ -9,7 +9,7 @@ from hw.config import ArrayConfig
 from hw.emit import port_stub
 from hw.rollout import build_array
 from hw.verilog import write_fp_cores
-from host.commands.verilog import _lint
+from host.commands.verilog import lint_and_report
 from sim.lint import LintError, lint, lint_modules
 
 # A datapath linted with its 160 float cores elaborated needs ~350 MB; with the cores as stubs,
@@ -39,7 +39,7 @@ def test_small_array_lint_clean(model, tmp_path):
     report = lint_modules(files, memory_limit_bytes=STUBBED_MEMORY_BYTES)
     assert report.modules == list(design.library.texts)            # each distinct module, once
     assert report.count == 0, report.summary()
-    assert _lint(files) == 0
+    assert lint_and_report(files) == 0
 
 
 CHILD = """module lint_child(clk, a, z);
@@ -84,7 +84,7 @@ def test_real_problems_reported(tmp_path, capsys):
     assert "ASSIGNW expects 4 bits" in found and "'never_driven'" in found and "'spare'" in found
     assert "'a'[31:4]" in found                                   # the bits that the 4-bit y drops
     assert "port connection 'a' expects 32 bits" in found
-    assert _lint([tmp_path / "lint_parent.v", tmp_path / "lint_child.v"]) == 1
+    assert lint_and_report([tmp_path / "lint_parent.v", tmp_path / "lint_child.v"]) == 1
     assert "5 lint warnings outside the waivers" in capsys.readouterr().err
 
 

@@ -37,12 +37,12 @@ def run(args):
         print(f"  {name:<44} {len(text.splitlines()):>6} lines")
     print(f"  rollout datapath latency {design.rollout_latency} cycles, stage loop {design.loop_cycles} cycles, "
           f"{cfg.rollouts_per_cycle:g} rollouts/cycle")
-    status = _lint([*cores, *files]) if args.lint else 0
+    status = lint_and_report([*cores, *files]) if args.lint else 0
     print(f"done in {time.monotonic() - start:.1f} s")
     return status
 
 
-def _lint(paths):
+def lint_and_report(paths):
     """Lint every distinct module of ``paths``; print the outcome; the exit status (1: any warning or error)."""
     from sim.lint import WAIVERS, LintError, lint_modules
     start = time.monotonic()
