@@ -1,13 +1,13 @@
 """Write a model once, as plain Python over float32 values; get the golden model and the RTL from it.
 
-Run on numpy float32 arrays, a model function is the golden model; run under :func:`trace` it yields
+Run on numpy float32 (and uint32) arrays, a model function is the golden model; run under :func:`trace` it yields
 a :class:`Graph`; :class:`Datapath` compiles that graph to a pipelined Amaranth datapath of
 :mod:`hw.fp` cores. See ``docs/dataflow.md`` for the operations and the evaluation-order guarantee.
 """
 
-from .graph import Graph, Node, CORE_OPS, LOGIC_OPS
-from .trace import Traced, TraceError, trace, where
+from .graph import Graph, Node, CORE_OPS, LOGIC_OPS, INT_OPS
+from .trace import Traced, TraceError, trace, where, rotl, as_float, as_uint
 from .compile import Datapath, schedule
 
-__all__ = ["Graph", "Node", "Traced", "TraceError", "trace", "where", "Datapath", "schedule",
-           "CORE_OPS", "LOGIC_OPS"]
+__all__ = ["Graph", "Node", "Traced", "TraceError", "trace", "where", "rotl", "as_float", "as_uint",
+           "Datapath", "schedule", "CORE_OPS", "LOGIC_OPS", "INT_OPS"]

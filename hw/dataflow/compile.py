@@ -13,7 +13,11 @@ model does (it canonicalises its outputs). Float cores return the canonical NaN 
 that may carry another NaN pattern (see :func:`may_carry_noncanonical_nan`: an input passed through,
 ``-x``, a ``where`` with such an operand) gets a NaN guard, combinational logic on the output port
 (exponent all ones and fraction non-zero -> ``0x7FC00000``), which adds no cycle. A NaN constant on
-an output is folded to the canonical NaN when compiled.
+an output is folded to the canonical NaN when compiled. uint32 outputs are bits, never guarded.
+
+Integer operations (:data:`~hw.dataflow.graph.INT_OPS`) are plain logic: wires (constant shifts and
+rotates, bit reinterpretations), one LUT level (``xor``/``iand``/``ior``) or a 32-bit adder ending in
+a register (``iadd``, :data:`~hw.dataflow.graph.INT_LATENCY`), delay-balanced like the cores.
 """
 
 from amaranth.hdl import Cat, Const, Module, Mux, Signal, Value
@@ -23,7 +27,7 @@ from amaranth.lib.wiring import In, Out
 from hw.fp import is_nan_bits, make_core, resolve_latency
 from hw.fp.float32 import CANONICAL_NAN, unpack
 
-from .graph import CORE_OPS, FLOAT_OPS
+from .graph import CORE_OPS, FLOAT_OPS, INT_LATENCY
 
 __all__ = ["Datapath", "schedule", "may_carry_noncanonical_nan"]
 
@@ -33,13 +37,14 @@ def may_carry_noncanonical_nan(graph):
 
     Float-core results (``add``, ``sub``, ``mul``) cannot; inputs can (the host sends any bits);
     ``neg`` can (it flips the sign of a NaN too, canonical or not); ``where`` can when either choice
-    can; a constant can when it is a non-canonical NaN. 1-bit values are ``False``.
+    can; a constant can when it is a non-canonical NaN; ``as_float`` can (any bits). 1-bit and
+    uint32 values are ``False``.
     """
     flags = []
     for node in graph.nodes:
-        if node.is_bool or node.op in FLOAT_OPS:
+        if node.is_bool or node.is_int or node.op in FLOAT_OPS:
             flags.append(False)
-        elif node.op == "input" or node.op == "neg":
+        elif node.op in ("input", "neg", "as_float"):
             flags.append(True)
         elif node.op == "const":
             flags.append(bool(is_nan_bits(node.value)) and node.value != CANONICAL_NAN)
@@ -65,7 +70,7 @@ def schedule(graph, latencies):
             start.append(None)
             static_depth.append(0)
             continue
-        delay = latencies[node.op] if node.op in CORE_OPS else 0
+        delay = latencies[node.op] if node.op in CORE_OPS else INT_LATENCY.get(node.op, 0)
         arg_ready = [ready[a] for a in node.args if ready[a] is not None]
         static_depth.append(max(static_depth[a] for a in node.args) + delay)
         if arg_ready:
@@ -200,6 +205,24 @@ class Datapath(wiring.Component):
                 value[node.index] = ~args[0]
             elif node.op == "where":
                 value[node.index] = Mux(args[0], args[1], args[2])
+            elif node.op == "iadd":                # mod 2^32, registered (INT_LATENCY)
+                total = Signal(32, name=f"n{node.index}_iadd", reset_less=True)
+                m.d.sync += total.eq(args[0] + args[1])
+                value[node.index] = total
+            elif node.op == "xor":
+                value[node.index] = args[0] ^ args[1]
+            elif node.op == "iand":
+                value[node.index] = args[0] & args[1]
+            elif node.op == "ior":
+                value[node.index] = args[0] | args[1]
+            elif node.op == "shl":
+                value[node.index] = Cat(Const(0, node.value), args[0][:32 - node.value])
+            elif node.op == "shr":
+                value[node.index] = Cat(args[0][node.value:], Const(0, node.value))
+            elif node.op == "rotl":
+                value[node.index] = args[0].rotate_left(node.value)
+            elif node.op in ("as_float", "as_uint"):
+                value[node.index] = args[0]
             else:
                 raise AssertionError(node.op)
         guarded = set(self.nan_guarded_outputs)
@@ -207,7 +230,7 @@ class Datapath(wiring.Component):
             port = getattr(self, group)
             for k, i in enumerate(indices):
                 out = tap(i, self.latency)
-                if nodes[i].op == "const" and bool(is_nan_bits(nodes[i].value)):
+                if nodes[i].op == "const" and not nodes[i].is_int and bool(is_nan_bits(nodes[i].value)):
                     out = Const(CANONICAL_NAN, 32)
                 elif (group, k) in guarded:
                     out = self._nan_guard(m, out, f"{group}_{k}")

@@ -1,8 +1,8 @@
-"""The dataflow graph a traced model becomes: a DAG of float32 and 1-bit operations."""
+"""The dataflow graph a traced model becomes: a DAG of float32, uint32 and 1-bit operations."""
 
 from dataclasses import dataclass, field
 
-__all__ = ["Node", "Graph", "FLOAT_OPS", "COMPARE_OPS", "LOGIC_OPS", "CORE_OPS"]
+__all__ = ["Node", "Graph", "FLOAT_OPS", "COMPARE_OPS", "LOGIC_OPS", "CORE_OPS", "INT_OPS", "INT_LATENCY"]
 
 #: Operations executed by a float core (see :mod:`hw.fp`), float32 operands.
 FLOAT_OPS = ("add", "sub", "mul")
@@ -10,6 +10,15 @@ COMPARE_OPS = ("lt", "le", "eq")
 CORE_OPS = FLOAT_OPS + COMPARE_OPS
 #: Operations that are plain logic, no core and no latency: sign flip, 1-bit logic, 2-way select.
 LOGIC_OPS = ("neg", "and", "or", "not", "where")
+#: uint32 operations, plain logic without a float core (``value``: the constant shift or rotate
+#: amount, 1..31): ``iadd`` (mod 2^32), ``xor``, ``iand``, ``ior``, ``shl``, ``shr`` (logical),
+#: ``rotl``, and the bit reinterpretations ``as_float`` (uint32 -> float32) and ``as_uint``
+#: (float32 -> uint32), which are wires. Constant shifts and rotates are wires too; ``xor``/``iand``/
+#: ``ior`` are one LUT level. ``where`` also selects between two uint32 values.
+INT_OPS = ("iadd", "xor", "iand", "ior", "shl", "shr", "rotl", "as_float", "as_uint")
+#: Cycles of the integer operations that are registered (the rest take none): a 32-bit adder
+#: ends in a register, so a chain of ARX rounds is one adder plus one XOR per cycle.
+INT_LATENCY = {"iadd": 1}
 
 
 @dataclass(frozen=True)
@@ -19,13 +28,15 @@ class Node:
     Attributes
     ----------
     index : position in :attr:`Graph.nodes` (operands always have smaller indices).
-    op : "input", "const", one of :data:`CORE_OPS` or :data:`LOGIC_OPS`.
+    op : "input", "const", one of :data:`CORE_OPS`, :data:`LOGIC_OPS` or :data:`INT_OPS`.
     args : operand node indices, in order (``where``: condition, then, else).
     is_bool : 1-bit result (comparisons, logic on them) rather than float32.
-    value : the input's name, or the constant's uint32 bit pattern.
+    value : the input's name, the constant's uint32 bit pattern, or a shift/rotate amount.
     static : for inputs, whether the value stays constant while the datapath runs (runtime
         parameters): static inputs need no delay-balancing registers.
     source : ``file:line`` of the model code that created the node.
+    is_int : uint32 result (:data:`INT_OPS` but ``as_float``, uint32 inputs and constants, a
+        ``where`` between uint32 values) rather than float32.
     """
 
     index: int
@@ -35,6 +46,12 @@ class Node:
     value: object = None
     static: bool = False
     source: str = ""
+    is_int: bool = False
+
+    @property
+    def dtype(self):
+        """``"bool"``, ``"uint32"`` or ``"float32"``."""
+        return "bool" if self.is_bool else "uint32" if self.is_int else "float32"
 
 
 @dataclass
@@ -46,13 +63,14 @@ class Graph:
     outputs: dict = field(default_factory=dict)    # group name -> list of node indices
     _consts: dict = field(default_factory=dict)
 
-    def add(self, op, args=(), *, is_bool=False, value=None, static=False, source=""):
-        if op == "const" and value in self._consts:
-            return self._consts[value]
-        node = Node(len(self.nodes), op, tuple(args), is_bool, value, static, source)
+    def add(self, op, args=(), *, is_bool=False, value=None, static=False, source="", is_int=False):
+        key = (value, is_int)                 # float32 1.0 and uint32 0x3F800000 are two constants
+        if op == "const" and key in self._consts:
+            return self._consts[key]
+        node = Node(len(self.nodes), op, tuple(args), is_bool, value, static, source, is_int)
         self.nodes.append(node)
         if op == "const":
-            self._consts[value] = node.index
+            self._consts[key] = node.index
         return node.index
 
     def op_counts(self):
