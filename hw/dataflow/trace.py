@@ -108,9 +108,12 @@ class Traced:
         for index in (a, b):
             if self.graph.nodes[index].is_bool:
                 raise TraceError(f"{op} of a comparison result at {_model_source()}: use where(cond, a, b)")
-            if self.graph.nodes[index].is_int:
-                raise TraceError(f"'{op}' of a uint32 value at {_model_source()}: float32 operations need "
-                                 "float32 operands (reinterpret with as_float()); uint32 has + ^ & | << >> rotl")
+        kinds = [self.graph.nodes[index].dtype for index in (a, b)]
+        if kinds == ["uint32", "uint32"]:
+            raise TraceError(f"'{op}' of uint32 values at {_model_source()}: uint32 has + ^ & | << >> rotl")
+        if "uint32" in kinds:
+            raise TraceError(f"'{op}' mixes {kinds[0]} and {kinds[1]} at {_model_source()}: "
+                             "reinterpret with as_float()/as_uint()")
         return Traced(self.graph, self.graph.add(op, (a, b), is_bool=op in ("lt", "le", "eq"),
                                                  source=_model_source()))
 

@@ -1,0 +1,119 @@
+"""Statistics of the on-chip noise generator (``hw.kernel.noise``), numpy golden model.
+
+Draws ``--draws`` values (default 10,000,000) in chunks of shape (2 seeds, 2 batches, R rollouts,
+25 steps, 4 channels), so memory stays bounded (about 30 MB per million draws in a chunk), and
+reports mean, variance, the exact Kolmogorov-Smirnov distance to N(0, 1) (from the counts of each
+distinct float32 value: the generator has at most 262,141 of them), the extreme draws, and the
+Pearson correlation between neighbouring seeds, batches, rollouts, steps and channels.
+
+Usage: ``python bench/noise_stats.py [--draws N] [--seed S]``; prints a markdown table.
+"""
+
+import argparse
+import sys
+import time
+from pathlib import Path
+from statistics import NormalDist
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from hw.kernel.noise import TAIL_END, sample  # noqa: E402
+
+STEPS, CHANNELS = 25, 4
+#: Bounds of issue 11 (for >= 10,000,000 draws).
+BOUNDS = {"|mean|": 1e-3, "|variance - 1|": 2e-3, "KS distance": 0.01, "|correlation|": 2e-3}
+AXES = ("seed", "batch", "rollout", "step", "channel")
+PLURAL = {"seed": "seeds", "batch": "batches", "rollout": "rollouts", "step": "steps", "channel": "channels"}
+
+
+class _Pairs:
+    """Running sums for the Pearson correlation of (x, y) pairs."""
+
+    def __init__(self):
+        self.n = 0
+        self.sums = np.zeros(5)              # x, y, xx, yy, xy
+
+    def add(self, x, y):
+        x, y = x.astype(np.float64).ravel(), y.astype(np.float64).ravel()
+        self.n += x.size
+        self.sums += (x.sum(), y.sum(), x @ x, y @ y, x @ y)
+
+    def corr(self):
+        sx, sy, sxx, syy, sxy = self.sums / self.n
+        return (sxy - sx * sy) / np.sqrt((sxx - sx * sx) * (syy - sy * sy))
+
+
+def noise_statistics(draws, seed=0, rollouts_per_chunk=2500):
+    """Statistics of at least ``draws`` draws (rounded up to whole chunks): a dict, see the module docstring."""
+    if draws < 1:
+        raise ValueError(f"draws must be >= 1, not {draws}")
+    per_rollout = 4 * STEPS * CHANNELS
+    rollouts = min(rollouts_per_chunk, -(-draws // per_rollout))
+    chunks = -(-draws // (rollouts * per_rollout))
+    s = np.arange(2).reshape(2, 1, 1, 1, 1) + seed
+    b = np.arange(2).reshape(1, 2, 1, 1, 1) + 5
+    t = np.arange(STEPS).reshape(1, 1, 1, STEPS, 1)
+    c = np.arange(CHANNELS).reshape(1, 1, 1, 1, CHANNELS)
+    n, total, total_sq = 0, 0.0, 0.0
+    values, counts = np.zeros(0, np.float32), np.zeros(0, np.int64)
+    pairs = {axis: _Pairs() for axis in AXES}
+    lo, hi = np.inf, -np.inf
+    for k in range(chunks):
+        i = (np.arange(rollouts) + k * rollouts).reshape(1, 1, rollouts, 1, 1)
+        z = sample(s, b, i, t, c)
+        z64 = z.astype(np.float64)
+        n += z.size
+        total += z64.sum()
+        total_sq += (z64 * z64).sum()
+        lo, hi = min(lo, z.min()), max(hi, z.max())
+        u, cnt = np.unique(z, return_counts=True)
+        values, inverse = np.unique(np.concatenate([values, u]), return_inverse=True)
+        merged = np.zeros(len(values), np.int64)
+        np.add.at(merged, inverse, np.concatenate([counts, cnt]))
+        counts = merged
+        for axis, dim in zip(AXES, range(5)):
+            take = lambda sl: z[(slice(None),) * dim + (sl,)]
+            pairs[axis].add(take(slice(None, -1)), take(slice(1, None)))
+    mean = total / n
+    variance = total_sq / n - mean * mean
+    phi = np.vectorize(NormalDist().cdf)(values.astype(np.float64))
+    cdf_after = np.cumsum(counts) / n
+    cdf_before = cdf_after - counts / n
+    ks = max(np.max(np.abs(cdf_after - phi)), np.max(np.abs(cdf_before - phi)))
+    return {"draws": n, "mean": mean, "variance": variance, "ks": ks, "min": float(lo), "max": float(hi),
+            "distinct": len(values), "corr": {axis: pairs[axis].corr() for axis in AXES},
+            "pairs": {axis: pairs[axis].n for axis in AXES}}
+
+
+def table(stats):
+    """Markdown lines: each statistic, its bound, pass/fail."""
+    rows = [("|mean|", abs(stats["mean"]), BOUNDS["|mean|"]),
+            ("|variance - 1|", abs(stats["variance"] - 1), BOUNDS["|variance - 1|"]),
+            ("KS distance to N(0, 1)", stats["ks"], BOUNDS["KS distance"])]
+    rows += [(f"|corr| neighbouring {PLURAL[axis]} ({stats['pairs'][axis]:,} pairs)", abs(stats["corr"][axis]),
+              BOUNDS["|correlation|"]) for axis in AXES]
+    lines = [f"{stats['draws']:,} draws; extremes {stats['min']:.3f} .. {stats['max']:.3f} "
+             f"(tails end at +-{TAIL_END}); {stats['distinct']:,} distinct values", "",
+             "| statistic | value | bound | |", "|---|---:|---:|---|"]
+    lines += [f"| {name} | {value:.2e} | {bound:.0e} | {'ok' if value <= bound else 'FAIL'} |"
+              for name, value, bound in rows]
+    return lines, all(value <= bound for _, value, bound in rows)
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--draws", type=int, default=10_000_000)
+    parser.add_argument("--seed", type=int, default=0, help="first of the two seeds drawn")
+    args = parser.parse_args(argv)
+    start = time.perf_counter()
+    stats = noise_statistics(args.draws, args.seed)
+    lines, ok = table(stats)
+    print("\n".join(lines))
+    print(f"\n{time.perf_counter() - start:.1f} s")
+    return 0 if ok else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,178 @@
+"""The counter-based noise generator (hw.kernel.noise) and the DSL's uint32 operations it is made of:
+known-answer vectors, typing errors, quick statistics, RTL against golden on all 32 bits."""
+
+import importlib.util
+import inspect
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hw.dataflow import INT_OPS, Datapath, TraceError, as_float, as_uint, rotl, trace, where
+from hw.dataflow.graph import CORE_OPS
+from hw.kernel.noise import NOISE_INPUTS, noise_stage, sample, threefry2x32
+
+#: Random123 ``kat_vectors``, threefry2x32 20 rounds: (ctr0, ctr1, key0, key1) -> (out0, out1).
+THREEFRY_KAT = (((0x00000000, 0x00000000, 0x00000000, 0x00000000), (0x6B200159, 0x99BA4EFE)),
+                ((0xFFFFFFFF, 0xFFFFFFFF, 0xFFFFFFFF, 0xFFFFFFFF), (0x1CB996FC, 0xBB002BE7)),
+                ((0x243F6A88, 0x85A308D3, 0x13198A2E, 0x03707344), (0xC4923A9C, 0x483DF7A0)))
+
+
+def _noise_graph():
+    return trace(noise_stage, NOISE_INPUTS, static=("key",), uint32=("key", "ctr"))
+
+
+def _bench():
+    path = Path(__file__).resolve().parent.parent / "bench" / "noise_stats.py"
+    spec = importlib.util.spec_from_file_location("noise_stats", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_threefry_known_answers():
+    for (c0, c1, k0, k1), expected in THREEFRY_KAT:
+        words = [np.array([v], np.uint32) for v in (k0, k1, c0, c1)]
+        got = threefry2x32(*words)
+        assert [int(w[0]) for w in got] == list(expected), [hex(int(w[0])) for w in got]
+
+
+def test_golden_wraps_without_warnings_and_checks_ranges():
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        z = sample(0xFFFFFFFF, 0xFFFFFFFF, np.arange(2 ** 32 - 1000, 2 ** 32, dtype=np.uint64), 2 ** 24 - 1, 255)
+    assert z.dtype == np.float32 and z.shape == (1000,) and np.all(np.isfinite(z))
+    assert np.array_equal(sample(7, 3, 5, 2, 1), sample(7, 3, 5, 2, 1))       # a pure function
+    for kwargs, message in [(dict(t=2 ** 24), "step t 16777216"), (dict(c=256), "channel c 256"),
+                            (dict(seed=-1), "seed -1"), (dict(batch=2 ** 32), "batch 4294967296")]:
+        args = dict(seed=1, batch=2, i=3, t=4, c=0) | kwargs
+        with pytest.raises(ValueError, match=message):
+            sample(**args)
+    with pytest.raises(TypeError, match="float64"):
+        sample(1.5, 2, 3, 4, 0)
+
+
+def _mix_add(x, k):
+    return {"y": [x[0] + as_float(k[0]) + k[0]]}
+
+
+def _mix_const(x, k):
+    return {"y": [k[0] ^ 1.5]}
+
+
+def _mix_where(x, k):
+    return {"y": [where(x[0] < x[1], x[0], k[0])]}
+
+
+def _shift_traced(x, k):
+    return {"y": [k[0] << k[1]]}
+
+
+def _sub_uint(x, k):
+    return {"y": [k[0] - k[1]]}
+
+
+def _uint_const_range(x, k):
+    return {"y": [k[0] + 2 ** 32]}
+
+
+@pytest.mark.parametrize("fn, needle, marker", [
+    (_mix_add, "'add' mixes float32 and uint32", "as_float(k[0]) + k[0]"), (_mix_const, "mixes uint32 and float32", "^ 1.5"),
+    (_mix_where, "mixes uint32 and float32", "where(x[0]"), (_shift_traced, "constant integer in 1..31", "<< k[1]"),
+    (_sub_uint, "'sub' of uint32 values", "k[0] - k[1]"), (_uint_const_range, "out of range", "2 ** 32")])
+def test_type_errors_name_op_and_line(fn, needle, marker):
+    with pytest.raises(TraceError) as info:
+        trace(fn, {"x": 2, "k": 2}, uint32=("k",))
+    lines, start = inspect.getsourcelines(fn)
+    line = start + next(i for i, text in enumerate(lines) if marker in text)
+    assert needle in str(info.value) and f"{__file__}:{line}" in str(info.value), str(info.value)
+
+
+def test_int_ops_are_plain_logic():
+    graph = _noise_graph()
+    counts = graph.op_counts()
+    assert counts["iadd"] == 40 and counts["xor"] == 22 and counts["rotl"] == 20
+    assert set(counts) - set(INT_OPS) <= {"add", "sub", "mul"} and not set(INT_OPS) & set(CORE_OPS)
+    assert {graph.nodes[i].dtype for i in graph.outputs["bits"]} == {"uint32"}
+    assert graph.nodes[graph.outputs["z"][0]].dtype == "float32"
+    datapath = Datapath(graph)
+    assert datapath.nan_guarded_outputs == ()
+    # 26 chained adders (2 + 20 + 4 injections... one per cycle) + 2 for the sum + the float polynomial
+    assert datapath.latency == 46, datapath.report()
+
+
+def test_quick_statistics():
+    """200,000 draws; bounds about 5 standard errors. Fails at 6 Threefry rounds (seed correlation 0.07)."""
+    stats = _bench().noise_statistics(200_000)
+    n = stats["draws"]
+    assert abs(stats["mean"]) < 5 / np.sqrt(n) and abs(stats["variance"] - 1) < 5 * np.sqrt(2 / n)
+    assert stats["ks"] < 0.006
+    for axis, r in stats["corr"].items():
+        assert abs(r) < 5 / np.sqrt(stats["pairs"][axis]), (axis, r)
+
+
+def _int_op_vectors(n, rng):
+    """Streamed (i, t, c), key rows (seed, batch) and the segment of each vector, edge values included."""
+    ctr = np.stack([rng.integers(0, 2 ** 32, n, dtype=np.uint64), rng.integers(0, 2 ** 24, n),
+                    rng.integers(0, 256, n)], axis=1).astype(np.uint32)
+    ctr[:4] = [[0, 0, 0], [0xFFFFFFFF, 2 ** 24 - 1, 255], [0x80000000, 1, 128], [1, 0, 3]]
+    key = np.array([[0, 0], [0xFFFFFFFF, 0xFFFFFFFF], [7, 3], *rng.integers(0, 2 ** 32, (5, 2))], dtype=np.uint32)
+    return ctr, key, np.repeat(np.arange(len(key)), -(-n // len(key)))[:n]
+
+
+@pytest.mark.parametrize("simulator, n", [("verilator", 100_000), ("icarus", 10_000)])
+def test_noise_rtl_bit_exact(simulator, n, record_property):
+    from sim.datapath import run_datapath
+    ctr, key, segment = _int_op_vectors(n, np.random.default_rng(n))
+    rtl = run_datapath(_noise_graph(), "noise_dp", {"ctr": ctr}, {"key": key}, segment, simulator)
+    columns = [ctr[:, k] for k in range(3)]
+    with np.errstate(over="ignore"):
+        golden = noise_stage([key[segment, 0], key[segment, 1]], columns)
+    z = golden["z"][0].view(np.uint32)
+    bits = np.stack(golden["bits"], axis=1)
+    bad = np.nonzero((rtl["z"][:, 0] != z) | np.any(rtl["bits"] != bits, axis=1))[0]
+    assert len(bad) == 0, (f"{len(bad)} of {n} differ; first: ctr {ctr[bad[0]]} key {key[segment[bad[0]]]} "
+                           f"rtl {rtl['z'][bad[0]]} {rtl['bits'][bad[0]]} golden {z[bad[0]]:#x} {bits[bad[0]]}")
+    record_property("vectors", (f"noise generator on {simulator}", n))
+
+
+def _all_int_ops(x, k):
+    """Every uint32 operation once, and a float round trip through as_uint / as_float."""
+    a, b = k
+    mixed = where(x[0] < x[1], a ^ 0xDEADBEEF, b)
+    return {"y": [a + b, a ^ b, a & b, a | 0x00F0F00F, a << 3, a >> 31, rotl(a, 1), rotl(b, 31), mixed,
+                  as_uint(x[0] * x[1]), as_float(as_uint(x[0]) ^ 0x80000000) + x[1], b & 0xFFFF]}
+
+
+def test_all_int_ops_amaranth_sim():
+    """Each integer op against numpy on uint32 arrays, through the compiled datapath (amaranth.sim)."""
+    from amaranth.sim import Simulator
+    graph = trace(_all_int_ops, {"x": 2, "k": 2}, uint32=("k",))
+    dut = Datapath(graph)
+    rng = np.random.default_rng(3)
+    n = 64
+    x = rng.normal(0, 4, (n, 2)).astype(np.float32)
+    k = rng.integers(0, 2 ** 32, (n, 2), dtype=np.uint64).astype(np.uint32)
+    k[:2] = [[0xFFFFFFFF, 1], [0x80000000, 0xFFFFFFFF]]
+    with np.errstate(over="ignore"):
+        golden = np.stack([np.asarray(v).view(np.uint32) if np.asarray(v).dtype == np.float32 else v
+                           for v in _all_int_ops([x[:, 0], x[:, 1]], [k[:, 0], k[:, 1]])["y"]], axis=1)
+    got = []
+
+    async def bench(ctx):
+        for row in range(n + dut.latency):
+            if row < n:
+                for j in range(2):
+                    ctx.set(dut.x[j], int(x[row, j].view(np.uint32)))
+                    ctx.set(dut.k[j], int(k[row, j]))
+                ctx.set(dut.i_valid, 1)
+            await ctx.tick()
+            if ctx.get(dut.o_valid):
+                got.append([ctx.get(dut.y[j]) for j in range(golden.shape[1])])
+
+    sim = Simulator(dut)
+    sim.add_clock(1e-8)
+    sim.add_testbench(bench)
+    sim.run()
+    assert np.array_equal(np.array(got[:n], dtype=np.uint32), golden)
