@@ -6,7 +6,10 @@ reports mean, variance, the exact Kolmogorov-Smirnov distance to N(0, 1) (from t
 distinct float32 value: the generator has at most 262,141 of them), the extreme draws, and the
 Pearson correlation between neighbouring seeds, batches, rollouts, steps and channels.
 
-Usage: ``python bench/noise_stats.py [--draws N] [--seed S]``; prints a markdown table.
+``--synth`` instead synthesises the generator's datapath with Yosys for the xcu55c (``hw.synth``,
+flat, out of context): the whole generator and its Threefry-2x32-20 part alone (``bits`` outputs).
+
+Usage: ``python bench/noise_stats.py [--draws N] [--seed S] [--synth]``; prints a markdown table.
 """
 
 import argparse
@@ -102,12 +105,35 @@ def table(stats):
     return lines, all(value <= bound for _, value, bound in rows)
 
 
+def synth_lines():
+    """Yosys xcup LUT / FF / DSP / CARRY8 of the generator datapath and of its Threefry part: markdown."""
+    from hw.dataflow import Datapath, trace
+    from hw.emit import write_verilog
+    from hw.kernel.noise import NOISE_INPUTS, noise_stage
+    from hw.synth import SynthUnit, synthesize
+
+    out_dir = Path(__file__).resolve().parent.parent / "build" / "synth" / "verilog" / "noise"
+    threefry_only = lambda key, ctr: {"bits": noise_stage(key, ctr)["bits"]}
+    lines = ["| datapath | LUTs | FFs | DSPs | CARRY8 | latency (cycles) |", "|---|---:|---:|---:|---:|---:|"]
+    for name, fn in (("noise_dp", noise_stage), ("noise_threefry_dp", threefry_only)):
+        datapath = Datapath(trace(fn, NOISE_INPUTS, static=("key",), uint32=("key", "ctr")))
+        path = write_verilog(datapath, name, out_dir)
+        r = synthesize([SynthUnit((path,), name)], mode="flat")
+        lines.append(f"| {name} | {r['luts']:,} | {r['ffs']:,} | {r['dsps']} | {r['carry8']} | {datapath.latency} |")
+    return lines + ["", f"tool: {r['tool']}"]
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--draws", type=int, default=10_000_000)
     parser.add_argument("--seed", type=int, default=0, help="first of the two seeds drawn")
+    parser.add_argument("--synth", action="store_true", help="synthesise the generator (Yosys, xcu55c) instead")
     args = parser.parse_args(argv)
     start = time.perf_counter()
+    if args.synth:
+        print("\n".join(synth_lines()))
+        print(f"\n{time.perf_counter() - start:.1f} s")
+        return 0
     stats = noise_statistics(args.draws, args.seed)
     lines, ok = table(stats)
     print("\n".join(lines))

@@ -98,7 +98,8 @@ def test_int_ops_are_plain_logic():
     assert graph.nodes[graph.outputs["z"][0]].dtype == "float32"
     datapath = Datapath(graph)
     assert datapath.nan_guarded_outputs == ()
-    # 26 chained adders (2 + 20 + 4 injections... one per cycle) + 2 for the sum + the float polynomial
+    # 26 chained adders (the first key add, 20 rounds, 5 injections; one per cycle) + 2 for the
+    # integer sum + 18 for the float polynomial (sub, 5 mul, 3 add at 2 cycles each)
     assert datapath.latency == 46, datapath.report()
 
 

@@ -21,8 +21,10 @@ Construction
    (wires), one XOR; a key injection every 4 rounds (the key schedule depends on the static seed
    and batch only, so it costs one dynamic add per word). 13 rounds is the fewest the paper finds
    Crush-resistant (BigCrush); 20 keeps its safety margin and matches the published known-answer
-   vectors (``tests/test_noise.py`` checks them), for 30 adders in all. No multiplier (Philox
-   needs 32x32 -> 64 bit products).
+   vectors (``tests/test_noise.py`` checks them): 32 adders and 20 XORs per draw (plus 5 adders
+   and 2 XORs on the static key schedule), 26 cycles. No multiplier (Philox needs 32x32 -> 64 bit
+   products). Measured at 200,000 draws (``bench/noise_stats.py`` with fewer rounds): 6 rounds
+   leave neighbouring seeds correlated at 0.07, 7 rounds at 0.007; 20 rounds keep a wide margin.
 2. Gaussian: the 64 bits become four 16-bit uniforms summed as integers, ``S`` in [0, 262140]
    (Irwin-Hall, k = 4), centred exactly in float32 with the ``1.0 | bits`` trick
    (``s = (S - 131070) / 2^18`` in (-0.5, 0.5), no rounding), then corrected by an odd degree-7
@@ -30,7 +32,8 @@ Construction
    density) of ``Phi^-1(F_IrwinHall)``. Float cores: 5 mul, 3 add, 1 sub. From the fit: KS
    distance 5.0e-4 to N(0, 1) (plain CLT with k = 4: 7.2e-3; degree 3: 1.7e-3; degree 5: 7.3e-4),
    variance error 2e-6, and the tails end at |z| = 4.90 (P(|Z| > 4.9) = 1e-6 for a true normal).
-   No exp/log/sqrt core is needed, unlike Box-Muller or inversion.
+   No exp/log/sqrt core is needed, unlike Box-Muller or inversion. Latency 46 cycles in all
+   (26 Threefry, 2 integer sum, 18 float with the default core latencies).
 """
 
 import numpy as np
