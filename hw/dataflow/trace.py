@@ -65,7 +65,8 @@ def _uint32_bits(value, what):
 def _unsupported(what):
     def method(self, *args):
         raise TraceError(f"unsupported operation '{what}' at {_model_source()}: the datapath has "
-                         "+, -, *, comparisons, &, |, ~, unary - and where() only")
+                         "+, -, *, comparisons, &, |, ~, unary - and where() only "
+                         "(uint32: + ^ & | << >> rotl as_float)")
     return method
 
 
