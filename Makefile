@@ -5,7 +5,7 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 PYTEST_ARGS ?=
 
-.PHONY: test demo verilog synth bench soak iverilog clean
+.PHONY: test demo verilog synth bench soak noise-stats iverilog clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -59,6 +59,13 @@ SOAK_OPS   ?=
 ## soak: 10^8 random pairs per float op, every latency, through Verilator's C++ driver (not in make test)
 soak: $(STAMP)
 	$(BIN)/python bench/soak_fp.py --pairs $(SOAK_PAIRS) $(if $(SOAK_OPS),--ops $(SOAK_OPS))
+
+## noise-stats: the on-chip noise generator: statistics of 10^7 draws (numpy golden), 10^6 values
+## RTL vs golden on Verilator, its Yosys area (not in make test)
+noise-stats: $(STAMP)
+	$(BIN)/python bench/noise_stats.py
+	$(BIN)/python bench/noise_stats.py --rtl 1000000
+	$(BIN)/python bench/noise_stats.py --synth
 
 clean:
 	rm -rf build

@@ -9,7 +9,11 @@ Pearson correlation between neighbouring seeds, batches, rollouts, steps and cha
 ``--synth`` instead synthesises the generator's datapath with Yosys for the xcu55c (``hw.synth``,
 flat, out of context): the whole generator and its Threefry-2x32-20 part alone (``bits`` outputs).
 
-Usage: ``python bench/noise_stats.py [--draws N] [--seed S] [--synth]``; prints a markdown table.
+``--rtl N`` instead streams N counters through the generator's datapath on ``--simulator``
+(default Verilator) and compares every output bit-exact with the golden model.
+
+Usage: ``python bench/noise_stats.py [--draws N] [--seed S] [--synth] [--rtl N [--simulator S]]``;
+prints a markdown table.
 """
 
 import argparse
@@ -105,6 +109,42 @@ def table(stats):
     return lines, all(value <= bound for _, value, bound in rows)
 
 
+def rtl_vectors(n, rng):
+    """Streamed counters (i, t, c) (n, 3), key rows (seed, batch) (8, 2), the segment of each vector.
+
+    Edge values first: zero and all-ones counters and keys, the top bit of i, t's last step.
+    """
+    ctr = np.stack([rng.integers(0, 2 ** 32, n, dtype=np.uint64), rng.integers(0, 2 ** 24, n),
+                    rng.integers(0, 256, n)], axis=1).astype(np.uint32)
+    edges = np.array([[0, 0, 0], [0xFFFFFFFF, 2 ** 24 - 1, 255], [0x80000000, 1, 128], [1, 0, 3]], np.uint32)
+    ctr[:min(n, 4)] = edges[:min(n, 4)]
+    key = np.array([[0, 0], [0xFFFFFFFF, 0xFFFFFFFF], [7, 3], *rng.integers(0, 2 ** 32, (5, 2))], dtype=np.uint32)
+    return ctr, key, np.repeat(np.arange(len(key)), -(-n // len(key)))[:n]
+
+
+def rtl_mismatches(n, simulator="verilator", seed=None):
+    """Run ``n`` counters through the RTL generator; return the indices of rows differing from golden
+    (``z`` and both Threefry words, all 32 bits) and a description of the first one."""
+    from hw.dataflow import trace
+    from hw.kernel.noise import NOISE_INPUTS, noise_stage
+    from sim.datapath import run_datapath
+
+    if n < 1:
+        raise ValueError(f"RTL vector count must be >= 1, not {n}")
+    ctr, key, segment = rtl_vectors(n, np.random.default_rng(n if seed is None else seed))
+    graph = trace(noise_stage, NOISE_INPUTS, static=("key",), uint32=("key", "ctr"))
+    rtl = run_datapath(graph, "noise_dp", {"ctr": ctr}, {"key": key}, segment, simulator)
+    with np.errstate(over="ignore"):
+        golden = noise_stage([key[segment, 0], key[segment, 1]], [ctr[:, k] for k in range(3)])
+    z = golden["z"][0].view(np.uint32)
+    bits = np.stack(golden["bits"], axis=1)
+    bad = np.nonzero((rtl["z"][:, 0] != z) | np.any(rtl["bits"] != bits, axis=1))[0]
+    first = "" if not len(bad) else (
+        f"first: ctr {ctr[bad[0]]} key {key[segment[bad[0]]]} rtl {rtl['z'][bad[0]]} {rtl['bits'][bad[0]]} "
+        f"golden {z[bad[0]]:#x} {bits[bad[0]]}")
+    return bad, first
+
+
 def synth_lines():
     """Yosys xcup LUT / FF / DSP / CARRY8 of the generator datapath and of its Threefry part: markdown."""
     from hw.dataflow import Datapath, trace
@@ -128,8 +168,15 @@ def main(argv=None):
     parser.add_argument("--draws", type=int, default=10_000_000)
     parser.add_argument("--seed", type=int, default=0, help="first of the two seeds drawn")
     parser.add_argument("--synth", action="store_true", help="synthesise the generator (Yosys, xcu55c) instead")
+    parser.add_argument("--rtl", type=int, metavar="N", help="check N counters RTL vs golden instead")
+    parser.add_argument("--simulator", default="verilator", choices=("verilator", "icarus"))
     args = parser.parse_args(argv)
     start = time.perf_counter()
+    if args.rtl is not None:
+        bad, first = rtl_mismatches(args.rtl, args.simulator)
+        print(f"{args.rtl:,} counters on {args.simulator}: {len(bad):,} rows differ from golden {first}"
+              f"({time.perf_counter() - start:.1f} s)")
+        return 0 if not len(bad) else 1
     if args.synth:
         print("\n".join(synth_lines()))
         print(f"\n{time.perf_counter() - start:.1f} s")

@@ -113,28 +113,11 @@ def test_quick_statistics():
         assert abs(r) < 5 / np.sqrt(stats["pairs"][axis]), (axis, r)
 
 
-def _int_op_vectors(n, rng):
-    """Streamed (i, t, c), key rows (seed, batch) and the segment of each vector, edge values included."""
-    ctr = np.stack([rng.integers(0, 2 ** 32, n, dtype=np.uint64), rng.integers(0, 2 ** 24, n),
-                    rng.integers(0, 256, n)], axis=1).astype(np.uint32)
-    ctr[:4] = [[0, 0, 0], [0xFFFFFFFF, 2 ** 24 - 1, 255], [0x80000000, 1, 128], [1, 0, 3]]
-    key = np.array([[0, 0], [0xFFFFFFFF, 0xFFFFFFFF], [7, 3], *rng.integers(0, 2 ** 32, (5, 2))], dtype=np.uint32)
-    return ctr, key, np.repeat(np.arange(len(key)), -(-n // len(key)))[:n]
-
-
 @pytest.mark.parametrize("simulator, n", [("verilator", 100_000), ("icarus", 10_000)])
 def test_noise_rtl_bit_exact(simulator, n, record_property):
-    from sim.datapath import run_datapath
-    ctr, key, segment = _int_op_vectors(n, np.random.default_rng(n))
-    rtl = run_datapath(_noise_graph(), "noise_dp", {"ctr": ctr}, {"key": key}, segment, simulator)
-    columns = [ctr[:, k] for k in range(3)]
-    with np.errstate(over="ignore"):
-        golden = noise_stage([key[segment, 0], key[segment, 1]], columns)
-    z = golden["z"][0].view(np.uint32)
-    bits = np.stack(golden["bits"], axis=1)
-    bad = np.nonzero((rtl["z"][:, 0] != z) | np.any(rtl["bits"] != bits, axis=1))[0]
-    assert len(bad) == 0, (f"{len(bad)} of {n} differ; first: ctr {ctr[bad[0]]} key {key[segment[bad[0]]]} "
-                           f"rtl {rtl['z'][bad[0]]} {rtl['bits'][bad[0]]} golden {z[bad[0]]:#x} {bits[bad[0]]}")
+    """Edge and random counters under 8 keys, ``z`` and both Threefry words on all 32 bits."""
+    bad, first = _bench().rtl_mismatches(n, simulator)
+    assert len(bad) == 0, f"{len(bad)} of {n} differ; {first}"
     record_property("vectors", (f"noise generator on {simulator}", n))
 
 
