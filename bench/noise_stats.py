@@ -9,10 +9,15 @@ Pearson correlation between neighbouring seeds, batches, rollouts, steps and cha
 ``--synth`` instead synthesises the generator's datapath with Yosys for the xcu55c (``hw.synth``,
 flat, out of context): the whole generator and its Threefry-2x32-20 part alone (``bits`` outputs).
 
+``--fit`` instead refits the Gaussian correction (odd polynomials of degree 1..9 mapping the centred
+Irwin-Hall sum of 4 uniforms to N(0, 1) quantiles, least squares weighted by the density) and prints,
+per degree, the coefficients, the KS distance, the variance error and where the tails end: the
+numbers behind ``hw.kernel.noise``'s choice (degree 7).
+
 ``--rtl N`` instead streams N counters through the generator's datapath on ``--simulator``
 (default Verilator) and compares every output bit-exact with the golden model.
 
-Usage: ``python bench/noise_stats.py [--draws N] [--seed S] [--synth] [--rtl N [--simulator S]]``;
+Usage: ``python bench/noise_stats.py [--draws N] [--seed S] [--synth] [--fit] [--rtl N [--simulator S]]``;
 prints a markdown table.
 """
 
@@ -109,6 +114,29 @@ def table(stats):
     return lines, all(value <= bound for _, value, bound in rows)
 
 
+def fit_lines(k=4, grid=40_001):
+    """The correction fits (see the module docstring), continuous Irwin-Hall(k) model: markdown lines."""
+    from math import comb, factorial
+    x = np.linspace(0, k, grid)[1:-1]                  # the sum of k uniforms on [0, 1)
+    s = (x - k / 2) / k                                # hw.kernel.noise's s, in (-0.5, 0.5)
+    cdf = sum((-1) ** j * comb(k, j) * np.clip(x - j, 0, None) ** k for j in range(k + 1)) / factorial(k)
+    density = sum((-1) ** j * comb(k, j) * k * np.clip(x - j, 0, None) ** (k - 1) for j in range(k + 1)) / factorial(k)
+    normal = NormalDist()
+    target = np.vectorize(normal.inv_cdf)(np.clip(cdf, 1e-15, 1 - 1e-15))
+    lines = ["| degree | KS distance | variance - 1 | tails end at | coefficients c1, c3, ... |", "|---:|---:|---:|---:|---|"]
+    for degree in (1, 3, 5, 7, 9):
+        powers = np.arange(1, degree + 1, 2)
+        basis = s[:, None] ** powers
+        weight = np.sqrt(density)
+        coef = np.linalg.lstsq(basis * weight[:, None], target * weight, rcond=None)[0]
+        z = basis @ coef
+        ks = np.max(np.abs(cdf - np.vectorize(normal.cdf)(z)))
+        variance = np.sum(density * z * z) * (x[1] - x[0]) - 1
+        tail = float(0.5 ** powers @ coef)
+        lines.append(f"| {degree} | {ks:.1e} | {variance:.1e} | {tail:.2f} | {', '.join(f'{c:.8g}' for c in coef)} |")
+    return lines
+
+
 def rtl_vectors(n, rng):
     """Streamed counters (i, t, c) (n, 3), key rows (seed, batch) (8, 2), the segment of each vector.
 
@@ -169,9 +197,13 @@ def main(argv=None):
     parser.add_argument("--seed", type=int, default=0, help="first of the two seeds drawn")
     parser.add_argument("--synth", action="store_true", help="synthesise the generator (Yosys, xcu55c) instead")
     parser.add_argument("--rtl", type=int, metavar="N", help="check N counters RTL vs golden instead")
+    parser.add_argument("--fit", action="store_true", help="refit the Gaussian correction polynomial instead")
     parser.add_argument("--simulator", default="verilator", choices=("verilator", "icarus"))
     args = parser.parse_args(argv)
     start = time.perf_counter()
+    if args.fit:
+        print("\n".join(fit_lines()))
+        return 0
     if args.rtl is not None:
         bad, first = rtl_mismatches(args.rtl, args.simulator)
         print(f"{args.rtl:,} counters on {args.simulator}: {len(bad):,} rows differ from golden {first}"

@@ -11,7 +11,7 @@ import pytest
 
 from hw.dataflow import INT_OPS, Datapath, TraceError, as_float, as_uint, rotl, trace, where
 from hw.dataflow.graph import CORE_OPS
-from hw.kernel.noise import NOISE_INPUTS, noise_stage, sample, threefry2x32
+from hw.kernel.noise import NOISE_INPUTS, TAIL_END, gaussian, noise_stage, sample, threefry2x32
 
 #: Random123 ``kat_vectors``, threefry2x32 20 rounds: (ctr0, ctr1, key0, key1) -> (out0, out1).
 THREEFRY_KAT = (((0x00000000, 0x00000000, 0x00000000, 0x00000000), (0x6B200159, 0x99BA4EFE)),
@@ -36,6 +36,12 @@ def test_threefry_known_answers():
         words = [np.array([v], np.uint32) for v in (k0, k1, c0, c1)]
         got = threefry2x32(*words)
         assert [int(w[0]) for w in got] == list(expected), [hex(int(w[0])) for w in got]
+
+
+def test_tails_end_symmetric():
+    ends = gaussian(np.array([0, 0xFFFFFFFF], np.uint32), np.array([0, 0xFFFFFFFF], np.uint32))
+    assert ends[0] == -ends[1] and abs(ends[1] - TAIL_END) < 1e-4
+    assert gaussian(np.array([0x7FFF8000], np.uint32), np.array([0x7FFF8000], np.uint32))[0] == 0.0   # S = 131070
 
 
 def test_golden_wraps_without_warnings_and_checks_ranges():

@@ -30,7 +30,7 @@ Construction
    (``s = (S - 131070) / 2^18`` in (-0.5, 0.5), no rounding), then corrected by an odd degree-7
    polynomial ``z = s (c1 + s^2 (c3 + s^2 (c5 + s^2 c7)))``, a least-squares fit (weighted by the
    density) of ``Phi^-1(F_IrwinHall)``. Float cores: 5 mul, 3 add, 1 sub. From the fit: KS
-   distance 5.0e-4 to N(0, 1) (plain CLT with k = 4: 7.2e-3; degree 3: 1.7e-3; degree 5: 7.3e-4),
+   distance 5.0e-4 to N(0, 1) (plain CLT with k = 4: 7.2e-3; degree 3: 1.7e-3; degree 5: 7.2e-4; ``bench/noise_stats.py --fit``),
    variance error 2e-6, and the tails end at |z| = 4.90 (P(|Z| > 4.9) = 1e-6 for a true normal).
    No exp/log/sqrt core is needed, unlike Box-Muller or inversion. Latency 46 cycles in all
    (26 Threefry, 2 integer sum, 18 float with the default core latencies).
@@ -54,8 +54,8 @@ CHANNEL_LIMIT = 1 << 8        # c < 2^8  (counter 1, bits 7..0)
 _CENTRE = np.float32(1.0 + 131070 / 2 ** 18)
 #: Odd polynomial coefficients c1, c3, c5, c7 (float32) mapping s in (-0.5, 0.5) to z.
 _C1, _C3, _C5, _C7 = (np.float32(v) for v in (6.6430658, 5.54406379, -32.43574822, 243.41879762))
-#: |z| of the largest draw (s = +-(131070 / 2^18)).
-TAIL_END = 4.90
+#: |z| of the extreme draws (S = 0 and S = 262140, s = -+131070 / 2^18): the tails end here.
+TAIL_END = 4.9024
 
 #: The datapath's input groups: ``key`` = (seed, batch), a runtime parameter; ``ctr`` = (i, t, c).
 NOISE_INPUTS = {"key": 2, "ctr": 3}
