@@ -182,12 +182,12 @@ def synth_lines():
 
     out_dir = Path(__file__).resolve().parent.parent / "build" / "synth" / "verilog" / "noise"
     threefry_only = lambda key, ctr: {"bits": noise_stage(key, ctr)["bits"]}
-    lines = ["| datapath | LUTs | FFs | DSPs | CARRY8 | latency (cycles) |", "|---|---:|---:|---:|---:|---:|"]
+    lines = ["| datapath | LUTs | FFs | DSPs | CARRY8 (equiv.) | LUT levels | latency (cycles) |", "|---|---:|---:|---:|---:|---:|---:|"]
     for name, fn in (("noise_dp", noise_stage), ("noise_threefry_dp", threefry_only)):
         datapath = Datapath(trace(fn, NOISE_INPUTS, static=("key",), uint32=("key", "ctr")))
         path = write_verilog(datapath, name, out_dir)
         r = synthesize([SynthUnit((path,), name)], mode="flat")
-        lines.append(f"| {name} | {r['luts']:,} | {r['ffs']:,} | {r['dsps']} | {r['carry8']} | {datapath.latency} |")
+        lines.append(f"| {name} | {r['luts']:,} | {r['ffs']:,} | {r['dsps']} | {r['carry8_equiv']} | {r['logic_levels']} | {datapath.latency} |")
     return lines + ["", f"tool: {r['tool']}"]
 
 
