@@ -9,15 +9,11 @@ terminal stage, the pipeline (``<model>_pipeline_k<K>_s<S>_r<R>``) and the top
 from dataclasses import dataclass
 from pathlib import Path
 
-from hw.dataflow import Datapath
 from hw.emit import ModuleLibrary
-from hw.fp import core_name, make_core
-from hw.kernel import get_model, trace_stages
+from hw.kernel import get_model
 
 from .array import RolloutArray
-from .pipeline import Pipeline
-from .stage import RolloutStage, index_bits
-from .terminal import TerminalStage
+from .assemble import assemble_array
 
 __all__ = ["ArrayDesign", "build_array", "write_array"]
 
@@ -35,15 +31,17 @@ class ArrayDesign:
     loop_cycles: int              # L: stage recirculation period
     rollouts_per_pipeline: int    # R
     n_addr: int                   # register address of N
+    settle_cycles: int = 0        # the most a start waits for the parameters to settle
 
     def batch_cycles(self, n):
-        """Cycles from ``start`` to the last cost entering a FIFO, for a batch of ``n`` rollouts."""
+        """Cycles from ``start`` to the last cost entering a FIFO, for a batch of ``n`` rollouts
+        (at most: a start right after a write of p waits up to ``settle_cycles`` more)."""
         cfg, L = self.cfg, self.loop_cycles
         per_pipe = -(-n // cfg.pipelines)
         groups = -(-per_pipe // L)
         last_group_start = (groups - 1) * cfg.stage_size * L
         last_slot = (per_pipe - 1) - (groups - 1) * L
-        return last_group_start + last_slot + cfg.horizon * L + self.terminal_latency + 1
+        return self.settle_cycles + last_group_start + last_slot + cfg.horizon * L + self.terminal_latency + 1
 
     def load_cycles(self, n):
         """Host cycles to load a batch: the register writes and one input beat per rollout."""
@@ -53,38 +51,12 @@ class ArrayDesign:
 def build_array(cfg, latencies=None):
     """Elaborate the array for ``cfg`` (an :class:`hw.config.ArrayConfig`) into an :class:`ArrayDesign`."""
     model = get_model(cfg.model)
-    rollout_graph, terminal_graph = trace_stages(model)
     lib = ModuleLibrary()
-    core = lambda op, latency: lib.instance(core_name(op, latency), lambda: make_core(op, latency))
-    rollout_dp = Datapath(rollout_graph, latencies, core_factory=core)
-    terminal_dp = Datapath(terminal_graph, latencies, core_factory=core)
-    R = -(-cfg.max_rollouts // cfg.pipelines)
-    S, K = cfg.stage_size, cfg.stages
-    nx, nu, n_p = model.nx, model.nu, model.params.size
-    dp_name, term_dp_name = f"{model.name}_rollout_dp", f"{model.name}_terminal_dp"
-
-    def make_stage():
-        dp = lib.instance(dp_name, lambda: rollout_dp, separate=True)
-        return RolloutStage(dp, rollout_dp.latency, nx, nu, n_p, S, R)
-
-    def make_terminal():
-        dp = lib.instance(term_dp_name, lambda: terminal_dp, separate=True)
-        return TerminalStage(dp, terminal_dp.latency, nx, n_p, index_bits(R))
-
-    stage_name = f"{model.name}_stage_s{S}_r{R}"
-    pipe_name = f"{model.name}_pipeline_k{K}_s{S}_r{R}"
-
-    def make_pipeline():
-        stages = [lib.instance(stage_name, make_stage) for _ in range(K)]
-        terminal = lib.instance(f"{model.name}_terminal_r{R}", make_terminal)
-        return Pipeline(stages, terminal, nx, nu, n_p, index_bits(R), S, R)
-
-    pipes = [lib.instance(pipe_name, make_pipeline) for _ in range(cfg.pipelines)]
-    array = RolloutArray(cfg, pipes, nx, nu, n_p, rollout_dp.latency + 1, R)
+    built = assemble_array(cfg, model, latencies, instance=lib.instance)
     top = f"mppi_array_{cfg.tag}"
-    lib.emit_top(array, top)
-    return ArrayDesign(cfg, top, lib, array, rollout_dp.latency, terminal_dp.latency, rollout_dp.latency + 1, R,
-                       array.n_addr)
+    lib.emit_top(built.array, top)
+    return ArrayDesign(cfg, top, lib, built.array, built.rollout_latency, built.terminal_latency, built.loop_cycles,
+                       built.rollouts_per_pipeline, built.array.n_addr, built.settle_cycles)
 
 
 def write_array(cfg, out_dir, latencies=None):

@@ -1,16 +1,16 @@
 """One rollout stage: a compiled datapath that a group of rollouts recirculates through S times.
 
-Cycle by cycle a stage takes a rollout slot either from upstream or from its own output (the
-``take_up`` schedule bit, shared by every stage of the array), registers it, reads that rollout's
-input u from its bank of the on-chip input buffer, and runs one rollout iteration
-x_{t+1} = F(x_t, u_t), c_{t+1} = c_t + L(x_t, u_t, R). The loop (input register + datapath) takes
-:attr:`loop_cycles` = L cycles, so a stage holds L rollouts in flight; with S = 1 it is a plain
-pipeline stage and the recirculation multiplexer is not built.
+Cycle by cycle a stage takes a rollout slot either from upstream (``up``) or from its own output
+(``dn``), as the schedule's ``take_up`` bit (shared by every stage of the array) says, registers it,
+reads that rollout's input u from its bank of the on-chip input buffer, and runs one rollout
+iteration x_{t+1} = F(x_t, u_t), c_{t+1} = c_t + L(x_t, u_t, R). The loop (input register +
+datapath) takes :attr:`loop_cycles` = L cycles, so a stage holds L rollouts in flight; with S = 1
+it is a plain pipeline stage and the recirculation multiplexer is not built.
 
 Input buffer bank: ``R`` words (``R`` rollouts per pipeline) of ``S * nu`` float32, word ``j``
 holding u of local rollout ``j`` for this stage's S iterations (iteration ``s`` in float32 words
-``s * nu .. s * nu + nu - 1``). The host side writes a whole word per beat through
-``u_we``/``u_waddr``/``u_wdata``; the stage reads word ``idx`` and picks iteration ``step``.
+``s * nu .. s * nu + nu - 1``). The loader writes a whole word per beat through ``u``
+(:class:`~.interfaces.BankWrite`); the stage reads word ``idx`` and picks iteration ``sched.step``.
 """
 
 from amaranth.hdl import Module, Mux, Signal, unsigned
@@ -18,23 +18,9 @@ from amaranth.lib import data, wiring
 from amaranth.lib.memory import Memory
 from amaranth.lib.wiring import In, Out
 
-__all__ = ["RolloutStage", "slot_members", "index_bits", "step_bits"]
+from .interfaces import BankWrite, Schedule, Slot, index_bits, step_bits
 
-
-def index_bits(rollouts_per_pipeline):
-    """Width of a local rollout index 0 .. R-1."""
-    return max(1, (rollouts_per_pipeline - 1).bit_length())
-
-
-def step_bits(stage_size):
-    """Width of an iteration number 0 .. S-1."""
-    return max(1, (stage_size - 1).bit_length())
-
-
-def slot_members(flow, nx, idx_bits, prefix):
-    """Ports of one rollout slot: state, running cost, valid, local rollout index."""
-    return {f"{prefix}_x": flow(data.ArrayLayout(32, nx)), f"{prefix}_c": flow(32),
-            f"{prefix}_valid": flow(1), f"{prefix}_idx": flow(idx_bits)}
+__all__ = ["RolloutStage", "index_bits", "step_bits"]
 
 
 class RolloutStage(wiring.Component):
@@ -43,13 +29,18 @@ class RolloutStage(wiring.Component):
     Parameters
     ----------
     datapath : component with ports ``x``, ``c``, ``u``, ``p``, ``i_valid`` -> ``x_next``,
-        ``c_next``, ``o_valid`` (a compiled rollout graph, or a black box of one) and ``latency``.
+        ``c_next``, ``o_valid`` (a compiled rollout graph, or a black box of one).
+    latency : int, the datapath's latency in cycles.
     nx, nu, n_params : state, input and parameter counts.
     stage_size : S.
     rollouts_per_pipeline : R, rollouts one pipeline holds (the bank depth).
 
     Attributes
     ----------
+    up : In(:class:`~.interfaces.Slot`), the slot from the previous stage.
+    dn : Out(:class:`~.interfaces.Slot`), the slot leaving the datapath, ``loop_cycles`` after it was taken.
+    sched : In(:class:`~.interfaces.Schedule`).   u : In(:class:`~.interfaces.BankWrite`).
+    p : In(ArrayLayout(32, n_params)), the cost parameters.
     loop_cycles : int, input register plus datapath latency: the recirculation period L.
     """
 
@@ -61,12 +52,11 @@ class RolloutStage(wiring.Component):
         self.depth = rollouts_per_pipeline
         self.idx_bits = index_bits(rollouts_per_pipeline)
         self._nu = nu
-        members = {}
-        members.update(slot_members(In, nx, self.idx_bits, "up"))
-        members.update(slot_members(Out, nx, self.idx_bits, "dn"))
-        members.update(p=In(data.ArrayLayout(32, n_params)), take_up=In(1), step=In(step_bits(stage_size)),
-                       u_we=In(1), u_waddr=In(self.idx_bits), u_wdata=In(data.ArrayLayout(32, nu * stage_size)))
-        super().__init__(members)
+        super().__init__({
+            "up": In(Slot(nx, self.idx_bits)), "dn": Out(Slot(nx, self.idx_bits)),
+            "sched": In(Schedule(stage_size)), "u": In(BankWrite(self.idx_bits, nu * stage_size)),
+            "p": In(data.ArrayLayout(32, n_params)),
+        })
 
     def elaborate(self, platform):
         m = Module()
@@ -74,22 +64,23 @@ class RolloutStage(wiring.Component):
         m.submodules.bank = bank = Memory(shape=unsigned(32 * self._nu * self.stage_size), depth=self.depth, init=[])
         write = bank.write_port()
         read = bank.read_port(domain="sync")
-        m.d.comb += [write.en.eq(self.u_we), write.addr.eq(self.u_waddr), write.data.eq(self.u_wdata.as_value())]
+        m.d.comb += [write.en.eq(self.u.we), write.addr.eq(self.u.addr), write.data.eq(self.u.data.as_value())]
 
+        fields = ("x", "c", "valid", "idx")
         if self.stage_size == 1:
-            sel = {"x": self.up_x, "c": self.up_c, "valid": self.up_valid, "idx": self.up_idx}
+            sel = {f: getattr(self.up, f) for f in fields}
         else:
-            take = self.take_up
-            sel = {"x": Mux(take, self.up_x.as_value(), self.dn_x.as_value()), "c": Mux(take, self.up_c, self.dn_c),
-                   "valid": Mux(take, self.up_valid, self.dn_valid), "idx": Mux(take, self.up_idx, self.dn_idx)}
-        x_r = Signal(len(self.up_x.as_value()), reset_less=True)
+            take = self.sched.take_up
+            sel = {f: Mux(take, getattr(self.up, f), getattr(self.dn, f)) for f in ("c", "valid", "idx")}
+            sel["x"] = Mux(take, self.up.x.as_value(), self.dn.x.as_value())
+        x_r = Signal(len(self.up.x.as_value()), reset_less=True)
         c_r = Signal(32, reset_less=True)
         idx_r = Signal(self.idx_bits, reset_less=True)
         valid_r = Signal()
         m.d.sync += [x_r.eq(sel["x"]), c_r.eq(sel["c"]), idx_r.eq(sel["idx"]), valid_r.eq(sel["valid"])]
         m.d.comb += read.addr.eq(sel["idx"])
-        step_r = Signal.like(self.step, reset_less=True)       # iteration of the registered slot
-        m.d.sync += step_r.eq(self.step)
+        step_r = Signal.like(self.sched.step, reset_less=True)       # iteration of the registered slot
+        m.d.sync += step_r.eq(self.sched.step)
         u_width = 32 * self._nu
         u = read.data.word_select(step_r, u_width) if self.stage_size > 1 else read.data
 
@@ -99,6 +90,6 @@ class RolloutStage(wiring.Component):
             reg = Signal(self.idx_bits, name=f"idx_d{k + 1}", reset_less=True)
             m.d.sync += reg.eq(idx)
             idx = reg
-        m.d.comb += [self.dn_x.eq(dp.x_next), self.dn_c.eq(dp.c_next), self.dn_valid.eq(dp.o_valid),
-                     self.dn_idx.eq(idx)]
+        m.d.comb += [self.dn.x.eq(dp.x_next), self.dn.c.eq(dp.c_next), self.dn.valid.eq(dp.o_valid),
+                     self.dn.idx.eq(idx)]
         return m

@@ -4,7 +4,7 @@ from amaranth.hdl import Module, Signal
 from amaranth.lib import data, wiring
 from amaranth.lib.wiring import In, Out
 
-from .stage import slot_members
+from .interfaces import Cost, Slot
 
 __all__ = ["TerminalStage"]
 
@@ -12,25 +12,33 @@ __all__ = ["TerminalStage"]
 class TerminalStage(wiring.Component):
     """A compiled terminal-cost datapath (ports ``x``, ``c``, ``p``, ``i_valid`` -> ``j``, ``o_valid``).
 
-    Accepts one rollout per cycle; ``j_*`` follow ``up_*`` after ``latency`` cycles.
+    Takes the slot on ``up`` in the cycles ``take_up`` is high (the phase in which the stages take
+    from upstream: in the other phases the last stage's output is still recirculating), at most
+    one per cycle; its cost leaves on ``o_cost`` ``latency`` cycles later.
+
+    Attributes
+    ----------
+    up : In(:class:`~.interfaces.Slot`).   take_up : In(1).   p : In(ArrayLayout(32, n_params)).
+    o_cost : Out(:class:`~.interfaces.Cost`), local rollout index and J; no back-pressure.
     """
 
     def __init__(self, datapath, latency, nx, n_params, idx_bits):
         self._datapath = datapath
         self.latency = latency
         self.idx_bits = idx_bits
-        members = slot_members(In, nx, idx_bits, "up")
-        members.update(p=In(data.ArrayLayout(32, n_params)), j=Out(32), j_valid=Out(1), j_idx=Out(idx_bits))
-        super().__init__(members)
+        super().__init__({"up": In(Slot(nx, idx_bits)), "take_up": In(1), "p": In(data.ArrayLayout(32, n_params)),
+                          "o_cost": Out(Cost(idx_bits))})
 
     def elaborate(self, platform):
         m = Module()
         m.submodules.datapath = dp = self._datapath
-        m.d.comb += [dp.x.eq(self.up_x), dp.c.eq(self.up_c), dp.p.eq(self.p), dp.i_valid.eq(self.up_valid)]
-        idx = self.up_idx
+        m.d.comb += [dp.x.eq(self.up.x), dp.c.eq(self.up.c), dp.p.eq(self.p),
+                     dp.i_valid.eq(self.up.valid & self.take_up)]
+        idx = self.up.idx
         for k in range(self.latency):
             reg = Signal(self.idx_bits, name=f"idx_d{k + 1}", reset_less=True)
             m.d.sync += reg.eq(idx)
             idx = reg
-        m.d.comb += [self.j.eq(dp.j), self.j_valid.eq(dp.o_valid), self.j_idx.eq(idx)]
+        m.d.comb += [self.o_cost.payload.cost.eq(dp.j), self.o_cost.payload.index.eq(idx),
+                     self.o_cost.valid.eq(dp.o_valid)]
         return m

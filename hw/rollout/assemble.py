@@ -1,0 +1,80 @@
+"""Assemble the component tree of a rollout array: datapaths, stages, pipelines, the array top.
+
+One description serves both uses: :func:`hw.rollout.emit.build_array` passes an ``instance`` hook
+that emits each distinct module once and returns black boxes of it (hierarchical Verilog), while
+the default hook builds every component in place, so ``amaranth.sim`` can run the whole array
+(:mod:`tests.test_array_protocol`).
+"""
+
+from dataclasses import dataclass
+
+from hw.dataflow import Datapath
+from hw.fp import core_name, make_core
+from hw.kernel import trace_stages
+
+from .array import RolloutArray, check_widths
+from .interfaces import index_bits
+from .pipeline import Pipeline
+from .stage import RolloutStage
+from .terminal import TerminalStage
+
+__all__ = ["AssembledArray", "assemble_array", "inline"]
+
+
+def inline(name, build, separate=False):
+    """The default ``instance`` hook: a fresh component every time (no module sharing)."""
+    return build()
+
+
+@dataclass
+class AssembledArray:
+    """The array top and the numbers derived while building it."""
+
+    array: RolloutArray
+    rollout_latency: int          # datapath latency of one rollout iteration (cycles)
+    terminal_latency: int
+    loop_cycles: int              # L: stage recirculation period
+    rollouts_per_pipeline: int    # R
+    settle_cycles: int            # cycles parameters need after a write (static subexpressions)
+
+
+def assemble_array(cfg, model, latencies=None, instance=inline):
+    """Build the array for ``cfg`` (shape) and ``model`` (a :class:`hw.kernel.Model`).
+
+    ``instance(name, build, separate=False)`` returns the component of module ``name``; ``build()``
+    makes a new one. Widths are checked (:func:`~.array.check_widths`) before anything is built.
+    """
+    check_widths(cfg, model.nx, model.params.size)
+    rollout_graph, terminal_graph = trace_stages(model)
+    core = lambda op, latency: instance(core_name(op, latency), lambda: make_core(op, latency))
+
+    def datapaths(graph):
+        """The first datapath (for its numbers) and a builder handing it out first, then fresh ones."""
+        first = [Datapath(graph, latencies, core_factory=core)]
+        return first[0], lambda: first.pop() if first else Datapath(graph, latencies, core_factory=core)
+
+    rollout_dp, make_rollout_dp = datapaths(rollout_graph)
+    terminal_dp, make_terminal_dp = datapaths(terminal_graph)
+    R = -(-cfg.max_rollouts // cfg.pipelines)
+    S, K = cfg.stage_size, cfg.stages
+    nx, nu, n_p = model.nx, model.nu, model.params.size
+    idx = index_bits(R)
+    settle = max(rollout_dp.static_settle_cycles, terminal_dp.static_settle_cycles)
+
+    def make_stage():
+        dp = instance(f"{model.name}_rollout_dp", make_rollout_dp, separate=True)
+        return RolloutStage(dp, rollout_dp.latency, nx, nu, n_p, S, R)
+
+    def make_terminal():
+        dp = instance(f"{model.name}_terminal_dp", make_terminal_dp, separate=True)
+        return TerminalStage(dp, terminal_dp.latency, nx, n_p, idx)
+
+    def make_pipeline():
+        stages = [instance(f"{model.name}_stage_s{S}_r{R}", make_stage) for _ in range(K)]
+        terminal = instance(f"{model.name}_terminal_r{R}", make_terminal)
+        return Pipeline(stages, terminal, nx, nu, n_p, idx, S, R)
+
+    pipes = [instance(f"{model.name}_pipeline_k{K}_s{S}_r{R}", make_pipeline) for _ in range(cfg.pipelines)]
+    loop = rollout_dp.latency + 1
+    array = RolloutArray(cfg, pipes, nx, nu, n_p, loop, R, settle)
+    return AssembledArray(array, rollout_dp.latency, terminal_dp.latency, loop, R, settle)

@@ -1,0 +1,103 @@
+"""The array's register file: x0, the cost parameters p and the batch size N, written by the host.
+
+Address map of ``cfg_addr`` (8 bits; one float32 or integer word per address):
+
+=====================  =============================================
+``0 .. nx-1``          x0[k], the initial state (float32 bits)
+``nx .. nx+np-1``      p[k], the cost parameters (float32 bits)
+``nx+np`` (``n_addr``) N, the batch size (unsigned integer)
+=====================  =============================================
+
+Other addresses are ignored. A write lands on the clock edge; while ``lock`` is high (the array is
+busy) every write is ignored and reported on ``refused``. Writing N announces a batch
+(``announce``); a value outside 1 .. NMAX (all 32 bits compared) is stored as N = 0, "no batch",
+which the array refuses to start.
+
+Settling: values computed from parameters alone (:attr:`hw.dataflow.Datapath.static_settle_cycles`)
+need ``settle_cycles`` cycles to pass through their float cores after p changes. ``settled`` is low
+from a write of p until ``settle_cycles`` cycles later (and for that long after reset).
+"""
+
+from amaranth.hdl import Module, Signal
+from amaranth.lib import wiring
+from amaranth.lib.wiring import In, Out
+
+from .interfaces import Params
+
+__all__ = ["RegisterFile", "ADDR_BITS", "check_address_bits"]
+
+ADDR_BITS = 8
+
+
+def check_address_bits(nx, n_params):
+    """Raise ``ValueError`` if the nx + n_params + 1 registers do not fit ``cfg_addr``."""
+    registers = nx + n_params + 1
+    if registers > 2 ** ADDR_BITS:
+        raise ValueError(f"{registers} registers (x0: {nx}, p: {n_params}, N: 1) do not fit the {ADDR_BITS}-bit "
+                         f"cfg_addr, which addresses {2 ** ADDR_BITS}")
+
+
+class RegisterFile(wiring.Component):
+    """x0, p and N behind the host's write port.
+
+    Parameters
+    ----------
+    nx, n_params : register counts of x0 and p.
+    max_rollouts : NMAX, the largest N accepted.
+    settle_cycles : int, cycles ``settled`` stays low after a write of p.
+
+    Attributes
+    ----------
+    cfg_we, cfg_addr, cfg_data : In, the host's write port.   lock : In(1), ignore writes.
+    params : Out(:class:`~.interfaces.Params`), x0 and p.
+    n : Out(range(NMAX + 1)), the announced N (0: none, or an invalid one).
+    announce : Out(1), N is written this cycle (takes effect at the edge).
+    refused : Out(1), a write is ignored this cycle because of ``lock``.
+    settled : Out(1), p has been stable for ``settle_cycles`` cycles.
+    n_addr : int, the address of N.
+    """
+
+    def __init__(self, nx, n_params, max_rollouts, settle_cycles=0):
+        check_address_bits(nx, n_params)
+        if isinstance(settle_cycles, bool) or not isinstance(settle_cycles, int) or settle_cycles < 0:
+            raise ValueError(f"settle_cycles must be a non-negative integer, not {settle_cycles!r}")
+        self.nx, self.n_params, self.max_rollouts = nx, n_params, max_rollouts
+        self.settle_cycles = settle_cycles
+        self.n_addr = nx + n_params
+        super().__init__({
+            "cfg_we": In(1), "cfg_addr": In(ADDR_BITS), "cfg_data": In(32), "lock": In(1),
+            "params": Out(Params(nx, n_params)), "n": Out(range(max_rollouts + 1)),
+            "announce": Out(1), "refused": Out(1), "settled": Out(1),
+        })
+
+    def elaborate(self, platform):
+        m = Module()
+        write = Signal()
+        m.d.comb += [write.eq(self.cfg_we & ~self.lock), self.refused.eq(self.cfg_we & self.lock),
+                     self.announce.eq(write & (self.cfg_addr == self.n_addr))]
+        p_write = Signal()
+        with m.If(write):
+            with m.Switch(self.cfg_addr):
+                for k in range(self.nx):
+                    with m.Case(k):
+                        m.d.sync += self.params.x0[k].eq(self.cfg_data)
+                for k in range(self.n_params):
+                    with m.Case(self.nx + k):
+                        m.d.sync += self.params.p[k].eq(self.cfg_data)
+                        m.d.comb += p_write.eq(1)
+                with m.Case(self.n_addr):
+                    ok = (self.cfg_data >= 1) & (self.cfg_data <= self.max_rollouts)
+                    m.d.sync += self.n.eq(0)
+                    with m.If(ok):
+                        m.d.sync += self.n.eq(self.cfg_data)
+
+        if self.settle_cycles == 0:
+            m.d.comb += self.settled.eq(1)
+        else:
+            wait = Signal(range(self.settle_cycles + 1), init=self.settle_cycles)
+            with m.If(p_write):
+                m.d.sync += wait.eq(self.settle_cycles)
+            with m.Elif(wait != 0):
+                m.d.sync += wait.eq(wait - 1)
+            m.d.comb += self.settled.eq(wait == 0)
+        return m
