@@ -6,7 +6,9 @@ K stage banks at once: stage k receives steps k*S .. k*S + S-1 (float32 words k*
 Every rollout of a pipeline enters stage 0 (``feed``) with the initial state x0 and cost 0; after K
 stages of S iterations each (H = K * S) the terminal stage adds phi(x_H). Costs wait in a FIFO that
 holds a whole batch of this pipeline (R entries), so output back-pressure never stalls the static
-schedule and no cost is lost.
+schedule and no cost is lost. (It has R + 1 entries: ``SyncFIFOBuffered`` keeps depth - 1 of them
+in an inner FIFO that refuses a write while full, even when its output register is free, so with
+depth R a second write right after the first is dropped when R = 2.)
 """
 
 from amaranth.hdl import Module
@@ -26,7 +28,7 @@ class Pipeline(wiring.Component):
     ----------
     stages : list of K stage components (or black boxes) with the :class:`~.stage.RolloutStage` ports.
     terminal : a :class:`~.terminal.TerminalStage` (or black box).
-    nx, nu, n_params, idx_bits, stage_size, fifo_depth : port shapes and the FIFO depth (R).
+    nx, nu, n_params, idx_bits, stage_size : port shapes.   fifo_depth : R, the costs the FIFO must hold.
 
     Attributes
     ----------
@@ -66,7 +68,7 @@ class Pipeline(wiring.Component):
             m.d.comb += [stage.u.we.eq(self.u.we), stage.u.addr.eq(self.u.addr),
                          stage.u.data.eq(self.u.data.as_value()[k * word:(k + 1) * word])]
         width = len(self.o_cost.payload.as_value())
-        m.submodules.fifo = fifo = SyncFIFOBuffered(width=width, depth=self._fifo_depth)
+        m.submodules.fifo = fifo = SyncFIFOBuffered(width=width, depth=self._fifo_depth + 1)
         m.d.comb += [fifo.w_data.eq(term.o_cost.payload), fifo.w_en.eq(term.o_cost.valid)]
         wiring.connect(m, fifo.r_stream, wiring.flipped(self.o_cost))
         return m

@@ -1,0 +1,447 @@
+"""The array's host protocol on amaranth.sim (no Verilog build): every refusal path, each checked on
+the error bits and on the costs that come back afterwards (all 32 bits against the golden model).
+
+The whole array runs in Python, float cores included, so the shape is the smallest that still has
+two pipelines and a stage that recirculates: the double integrator, P = 2, H = 2, S = 2 (K = 1),
+NMAX = 4 (L = 15 cycles, a batch ~50 cycles). The tests of a shape share one simulator (compiling
+it takes most of the time), reset before each test.
+"""
+
+import random
+
+import numpy as np
+import pytest
+from amaranth.sim import Simulator
+
+from hw.config import ArrayConfig
+from hw.kernel import DoubleIntegrator, ParamLayout, tree_sum
+from hw.kernel.golden import rollout_costs
+from hw.rollout import ERR_BUSY, ERR_OVERFLOW, ERR_START, ArrayDesign, RolloutArray, assemble_array
+
+CFG = ArrayConfig(pipelines=2, horizon=2, stage_size=2, max_rollouts=4, model="double_integrator")
+NMAX = CFG.max_rollouts
+MODEL = DoubleIntegrator()
+
+pytestmark = pytest.mark.xdist_group("array_protocol")      # one worker builds the simulator once
+
+
+def inputs(model, cfg, n, seed):
+    rng = np.random.default_rng(seed)
+    return rng.normal(0, 1, (n, cfg.horizon, model.nu)).astype(np.float32)
+
+
+def problem(model, seed):
+    """x0 and p (float32) for a model: weights positive, references random."""
+    rng = np.random.default_rng(100 + seed)
+    x0 = rng.normal(0, 1, model.nx).astype(np.float32)
+    p = rng.uniform(0.5, 2.0, model.params.size).astype(np.float32)
+    return x0, p
+
+
+def golden(model, x0, u, p):
+    return rollout_costs(model, x0, u, p).view(np.uint32)
+
+
+def bits(a):
+    return [int(v) for v in np.atleast_1d(np.asarray(a, dtype=np.float32)).view(np.uint32)]
+
+
+def beat_word(row):
+    """One rollout's inputs (H, nu) as the i_u payload: float32 word t * nu + c at bits 32 (t * nu + c)."""
+    return int.from_bytes(np.ascontiguousarray(row, dtype=np.float32).reshape(-1).astype("<f4").tobytes(), "little")
+
+
+class Host:
+    """Drives the array's host ports from an amaranth.sim testbench, one clock cycle per call of
+    :meth:`cycle`; a background monitor records every ``o_cost`` transfer in :attr:`transfers`."""
+
+    def __init__(self, ctx, built, model, cfg):
+        self.ctx, self.built, self.model, self.cfg = ctx, built, model, cfg
+        self.dut = built.array
+        self.n_addr = self.dut.n_addr
+        self.transfers = []           # (index, cost bits), in transfer order
+
+    async def cycle(self, we=0, addr=0, data=0, beat=None, start=0):
+        """Present these inputs for one cycle (one rising edge), then clear them."""
+        ctx, dut = self.ctx, self.dut
+        ctx.set(dut.cfg_we, we)
+        ctx.set(dut.cfg_addr, addr)
+        ctx.set(dut.cfg_data, data & 0xFFFFFFFF)
+        ctx.set(dut.i_u.valid, beat is not None)
+        if beat is not None:
+            ctx.set(dut.i_u.payload.as_value(), beat)
+        ctx.set(dut.start, start)
+        await ctx.tick()
+        for port in (dut.cfg_we, dut.i_u.valid, dut.start):
+            ctx.set(port, 0)
+
+    async def write(self, addr, value, **kw):
+        await self.cycle(we=1, addr=addr, data=value, **kw)
+
+    async def announce(self, n):
+        await self.write(self.n_addr, n)
+
+    async def registers(self, x0, p):
+        for addr, value in enumerate(bits(x0) + bits(p)):
+            await self.write(addr, value)
+
+    async def load(self, x0, u, p, n=None):
+        """Announce N (default len(u)), write x0 and p, send one beat per rollout."""
+        await self.announce(len(u) if n is None else n)
+        await self.registers(x0, p)
+        for row in u:
+            await self.cycle(beat=beat_word(row))
+
+    def get(self, name):
+        return self.ctx.get(getattr(self.dut, name))
+
+    async def wait_done(self, limit=400, start_high=False):
+        """Cycles until ``done`` (``start`` held high meanwhile if asked); fails after ``limit``."""
+        for cycles in range(1, limit):
+            if self.get("done"):
+                return cycles
+            await self.cycle(start=int(start_high))
+        raise AssertionError(f"not done {limit} cycles after start (busy {self.get('busy')}, "
+                             f"{len(self.transfers)} costs)")
+
+    async def batch(self, x0, u, p, poke=None, start_high=False):
+        """Load and start a batch; ``poke(host)`` runs on the first busy cycle. Returns the batch's
+        costs in rollout order (checked: each index once) and the cycles from start to done."""
+        await self.load(x0, u, p)
+        mark = len(self.transfers)
+        await self.cycle(start=1)
+        assert self.get("busy"), f"start refused, error {self.get('error'):#x}"
+        if poke is not None:
+            await poke(self)
+        cycles = await self.wait_done(start_high=start_high)
+        return self.costs(mark, len(u)), cycles
+
+    def costs(self, mark, n):
+        got = self.transfers[mark:]
+        index = sorted(i for i, _ in got)
+        assert index == list(range(n)), f"indices {index} for a batch of {n}"
+        out = np.empty(n, dtype=np.uint32)
+        for i, c in got:
+            out[i] = c
+        return out
+
+
+class Bench:
+    """One simulator of the array, reused by every test of a shape: building it (the pysim
+    compilation of the float cores) costs seconds, a reset costs nothing. :meth:`run` resets the
+    simulation (signals and memories to their initial values) and runs ``await script(host)``;
+    a background monitor applies the back-pressure and checks the stream rules of ``o_cost``
+    (valid stays up, payload unchanged, until the transfer)."""
+
+    def __init__(self, model, cfg):
+        self.model, self.cfg = model, cfg
+        self.built = assemble_array(cfg, model)
+        self.sim = Simulator(self.built.array)
+        self.sim.add_clock(1e-8)
+        self.sim.add_testbench(self._monitor, background=True)
+        self.sim.add_testbench(self._main)
+        self._script, self._fresh, self.host = None, True, None
+
+    def run(self, script, ready_probability=1.0, seed=0):
+        if not self._fresh:
+            self.sim.reset()
+        self._fresh = False
+        self._script, self._ready, self._seed = script, ready_probability, seed
+        self.sim.run()
+        return self.host
+
+    async def _main(self, ctx):
+        self.host = Host(ctx, self.built, self.model, self.cfg)
+        await ctx.tick()
+        await self._script(self.host)
+
+    async def _monitor(self, ctx):
+        dut = self.built.array
+        rng = random.Random(self._seed)
+        held = None                                     # payload offered and not yet taken
+        while True:
+            ready = self._ready >= 1.0 or rng.random() < self._ready
+            ctx.set(dut.o_cost.ready, ready)
+            valid, word = ctx.get(dut.o_cost.valid), ctx.get(dut.o_cost.payload.as_value())
+            if held is not None:
+                assert valid and word == held, "o_cost dropped or changed a beat before its transfer"
+            held = word if valid and not ready else None
+            if valid and ready and self.host is not None:
+                self.host.transfers.append((word & 0xFFFF, word >> 16))
+            await ctx.tick()
+
+
+@pytest.fixture(scope="module")
+def bench():
+    return Bench(MODEL, CFG)
+
+
+def check(costs, model, x0, u, p):
+    want = golden(model, x0, u, p)
+    bad = np.nonzero(costs != want)[0]
+    assert len(bad) == 0, f"{len(bad)} of {len(u)} costs differ, first {bad[0]}: {costs[bad[0]]:#010x} vs {want[bad[0]]:#010x}"
+
+
+# -- batches that should just work -----------------------------------------------------------------
+
+def test_batch_sizes_and_cycles(bench):
+    """N = 1, 3, NMAX in a row (no state leaks), each within the static schedule's bound."""
+    async def script(host):
+        for n, seed in ((1, 1), (NMAX, 2), (3, 3)):
+            x0, p = problem(MODEL, seed)
+            u = inputs(MODEL, CFG, n, seed)
+            costs, cycles = await host.batch(x0, u, p)
+            check(costs, MODEL, x0, u, p)
+            assert host.get("error") == 0 and not host.get("busy")
+            bound = design_cycles(host.built, n)
+            assert cycles <= bound, f"N = {n}: {cycles} cycles, bound {bound}"
+    bench.run(script)
+
+
+def design_cycles(built, n):
+    """The cycle bound from start to done for N = n: the static schedule to the last FIFO write, then
+    one cost per cycle out and 4 cycles of FIFO, output register and done (as tests/test_array.py)."""
+    d = ArrayDesign(CFG, "", None, built.array, built.rollout_latency, built.terminal_latency, built.loop_cycles,
+                    built.rollouts_per_pipeline, built.array.n_addr, built.settle_cycles)
+    return d.batch_cycles(n) + n + 4
+
+
+def test_back_pressure(bench):
+    """ready 30 % of cycles: every cost once, bit-exact, stream rules held (checked by the monitor)."""
+    x0, p = problem(MODEL, 4)
+    u = inputs(MODEL, CFG, NMAX, 4)
+    seen = {}
+
+    async def script(host):
+        costs, seen["cycles"] = await host.batch(x0, u, p)
+        check(costs, MODEL, x0, u, p)
+        assert host.get("error") == 0
+    bench.run(script, ready_probability=0.3, seed=7)
+    assert seen["cycles"] > design_cycles(bench.built, NMAX)          # the host really held it back
+
+
+# -- refusals --------------------------------------------------------------------------------------
+
+def test_start_before_all_inputs(bench):
+    x0, p = problem(MODEL, 5)
+    u = inputs(MODEL, CFG, 3, 5)
+
+    async def script(host):
+        await host.announce(3)
+        await host.registers(x0, p)
+        for row in u[:2]:
+            await host.cycle(beat=beat_word(row))
+        await host.cycle(start=1)                      # 2 of 3 loaded: refused
+        await host.cycle()
+        assert host.get("error") == ERR_START and not host.get("busy") and not host.transfers
+        await host.cycle(beat=beat_word(u[2]))
+        mark = len(host.transfers)
+        await host.cycle(start=1)
+        assert host.get("busy")
+        await host.wait_done()
+        check(host.costs(mark, 3), MODEL, x0, u, p)
+        assert host.get("error") == ERR_START          # sticky until N is written
+    bench.run(script)
+
+
+def test_start_while_busy(bench):
+    x0, p = problem(MODEL, 6)
+    u = inputs(MODEL, CFG, NMAX, 6)
+
+    async def script(host):
+        async def poke(host):
+            await host.cycle(start=1)
+        costs, _ = await host.batch(x0, u, p, poke=poke)
+        check(costs, MODEL, x0, u, p)
+        assert host.get("error") == ERR_START
+    bench.run(script)
+
+
+def test_start_held_high(bench):
+    """start high from the accepted cycle until well after done: one batch, each cost once."""
+    x0, p = problem(MODEL, 7)
+    u = inputs(MODEL, CFG, NMAX, 7)
+
+    async def script(host):
+        costs, _ = await host.batch(x0, u, p, start_high=True)
+        check(costs, MODEL, x0, u, p)
+        for _ in range(40):                             # inputs consumed: start stays refused
+            await host.cycle(start=1)
+            assert not host.get("busy")
+        assert len(host.transfers) == NMAX and host.get("error") == ERR_START
+    bench.run(script)
+
+
+@pytest.mark.parametrize("n", [0, NMAX + 1, 2 ** 17 + 2, 2 ** 32 - 1])
+def test_invalid_n_refused(bench, n):
+    """N = 0 or > NMAX (all 32 bits compared, 2**17 + 2 is 2 in a narrower register): beats
+    overflow, start is refused; the next valid batch is golden with the errors cleared."""
+    x0, p = problem(MODEL, 8)
+    u = inputs(MODEL, CFG, 2, 8)
+
+    async def script(host):
+        await host.announce(n)
+        await host.registers(x0, p)
+        for row in u:
+            await host.cycle(beat=beat_word(row))
+        await host.cycle(start=1)
+        for _ in range(3):
+            await host.cycle()
+        assert not host.get("busy") and not host.transfers
+        assert host.get("error") == ERR_START | ERR_OVERFLOW
+        costs, _ = await host.batch(x0, u, p)
+        check(costs, MODEL, x0, u, p)
+        assert host.get("error") == 0
+    bench.run(script)
+
+
+def test_extra_inputs_dropped(bench):
+    """Beats beyond N: dropped and flagged; the costs are those of the first N."""
+    x0, p = problem(MODEL, 9)
+    u = inputs(MODEL, CFG, 3, 9)
+
+    async def script(host):
+        await host.load(x0, u, p)
+        await host.cycle(beat=beat_word(np.ones_like(u[0])))
+        assert host.get("error") == ERR_OVERFLOW
+        mark = len(host.transfers)
+        await host.cycle(start=1)
+        await host.wait_done()
+        check(host.costs(mark, 3), MODEL, x0, u, p)
+        assert host.get("error") == ERR_OVERFLOW
+    bench.run(script)
+
+
+def test_reannounce_mid_load(bench):
+    """Writing N again rewinds the loader: the beats before it are forgotten."""
+    x0, p = problem(MODEL, 10)
+    u = inputs(MODEL, CFG, 3, 10)
+    junk = inputs(MODEL, CFG, 2, 11) * 7
+
+    async def script(host):
+        await host.announce(3)
+        for row in junk:
+            await host.cycle(beat=beat_word(row))
+        costs, _ = await host.batch(x0, u, p)          # announces 3 again, then loads u
+        check(costs, MODEL, x0, u, p)
+        assert host.get("error") == 0
+    bench.run(script)
+
+
+def test_announce_in_start_cycle_refused(bench):
+    """N written in the very cycle of start: the start is refused (the inputs were for the old N)."""
+    x0, p = problem(MODEL, 12)
+    u = inputs(MODEL, CFG, NMAX, 12)
+
+    async def script(host):
+        await host.load(x0, u[:2], p)
+        await host.write(host.n_addr, NMAX, start=1)
+        await host.cycle()
+        assert not host.get("busy") and host.get("error") == ERR_START
+        costs, _ = await host.batch(x0, u, p)
+        check(costs, MODEL, x0, u, p)
+    bench.run(script)
+
+
+def _poke_x0(host):
+    return host.write(0, bits(np.float32(1e3))[0])
+
+
+def _poke_p(host):
+    return host.write(host.model.nx, bits(np.float32(-3.0))[0])
+
+
+def _poke_n(host):
+    return host.announce(1)
+
+
+def _poke_beat(host):
+    return host.cycle(beat=beat_word(np.full((CFG.horizon, MODEL.nu), 5.0, dtype=np.float32)))
+
+
+@pytest.mark.parametrize("poke", [_poke_x0, _poke_p, _poke_n, _poke_beat], ids=["x0", "p", "N", "beat"])
+def test_writes_while_busy_ignored(bench, poke):
+    """On the first busy cycle, a write of x0[0], p[0] or N, or an input beat: each would change
+    the costs if taken (rollouts 2, 3 enter stage 0 on the next cycle; rollout 0 reads stage 1's
+    bank 15 cycles later). Ignored, flagged ERR_BUSY alone, costs golden."""
+    x0, p = problem(MODEL, 13)
+    u = inputs(MODEL, CFG, NMAX, 13)
+
+    async def script(host):
+        costs, _ = await host.batch(x0, u, p, poke=poke)
+        check(costs, MODEL, x0, u, p)
+        assert host.get("error") == ERR_BUSY
+    bench.run(script)
+
+
+# -- parameter settling ----------------------------------------------------------------------------
+
+class GainIntegrator(DoubleIntegrator):
+    """The double integrator with an input gain k = ((g0 g1) g2) g3 computed from parameters alone:
+    three chained float multiplies (6 cycles at the default latency) that must settle after p is
+    written, and k * a is the first operation of the velocity update."""
+
+    name = "gain_integrator"
+    params = ParamLayout(DoubleIntegrator.params.fields + (("gain", 4),))
+
+    def step(self, x, u, p):
+        px, py, vx, vy = x
+        ax, ay = u
+        q = self.params.split(p)
+        g = q["gain"]
+        k = ((g[0] * g[1]) * g[2]) * g[3]
+        x_next = [px + self.dt * vx, py + self.dt * vy, vx + k * ax, vy + k * ay]
+        cost = tree_sum([w * ((v - r) * (v - r)) for v, r, w in zip(x, q["x_ref"], q["w_x"])])
+        return x_next, cost
+
+
+def test_start_waits_for_parameters_to_settle():
+    """g0 written in the cycle of start ("late"): the schedule waits ``settle_cycles`` and the costs
+    are golden (without the wait k is stale for the first rollouts); written 20 cycles before
+    ("early"), nothing waits."""
+    model = GainIntegrator()
+    cfg = ArrayConfig(pipelines=1, horizon=1, stage_size=1, max_rollouts=2, model="double_integrator")
+    u = inputs(model, cfg, 2, 14)
+    x0, p = problem(model, 14)
+    g0 = model.nx + model.params.offset("gain")
+    stale = p.copy()
+    stale[g0 - model.nx] = 3.0
+    seen = {}
+
+    async def script(host):
+        for name in ("late", "early"):
+            await host.load(x0, u, stale)
+            mark = len(host.transfers)
+            if name == "late":
+                await host.write(g0, bits(p)[g0 - model.nx], start=1)
+            else:
+                await host.write(g0, bits(p)[g0 - model.nx])
+                for _ in range(20):
+                    await host.cycle()
+                await host.cycle(start=1)
+            assert host.get("busy")
+            seen[name] = await host.wait_done()
+            check(host.costs(mark, 2), model, x0, u, p)
+            assert host.get("error") == 0
+    bench = Bench(model, cfg)
+    bench.run(script)
+    built = bench.built
+    assert built.settle_cycles == 6
+    assert seen["late"] == seen["early"] + built.settle_cycles
+
+
+# -- widths ---------------------------------------------------------------------------------------
+
+def test_index_width_checked():
+    cfg = ArrayConfig(pipelines=3, horizon=2, stage_size=1, max_rollouts=2 ** 16 + 1, model="double_integrator")
+    with pytest.raises(ValueError, match=r"max_rollouts 65537 \(on 3 pipelines\).*16-bit index field"):
+        assemble_array(cfg, MODEL)
+    assemble_array(ArrayConfig(pipelines=3, horizon=2, stage_size=1, max_rollouts=2 ** 16,
+                               model="double_integrator"), MODEL)
+
+
+def test_address_width_checked():
+    with pytest.raises(ValueError, match=r"257 registers \(x0: 13, p: 243, N: 1\).*8-bit cfg_addr, which addresses 256"):
+        RolloutArray(CFG, [], 13, 4, 243, 15, 2)
+    with pytest.raises(ValueError, match="2 pipelines given for an array of P = 1"):
+        RolloutArray(ArrayConfig(pipelines=1), [None, None], 13, 4, 242, 15, 2)
