@@ -106,8 +106,9 @@ def test_refused_operations(engines):
     reply = engine.run_batch(HOVER, u, p, extra_u=np.ones((3, SMALL.horizon, 4), dtype=np.float32))
     assert reply["error"] == ERR_OVERFLOW
     assert np.array_equal(np.sort(reply["index"]), np.arange(10))
-    # start, register write and input while busy: refused, flagged, costs unaffected
-    reply = engine.run_batch(HOVER, u, p, poke_while_busy=5)
+    # start, a write of x0[0] (a NaN) and an input beat on the first busy cycle: refused, flagged,
+    # costs unaffected (rollouts 2 .. 9 enter after it, so a write taken would turn them NaN)
+    reply = engine.run_batch(HOVER, u, p, poke_while_busy=1)
     assert reply["error"] == ERR_START | ERR_BUSY
     order = np.argsort(reply["index"])
     assert np.array_equal(np.asarray(reply["cost"], dtype=np.uint32)[order], golden)

@@ -351,8 +351,9 @@ def _poke_p(host):
     return host.write(host.model.nx, bits(np.float32(-3.0))[0])
 
 
-def _poke_n(host):
-    return host.announce(1)
+async def _poke_n(host):
+    await host.announce(1)              # taken, it would end the batch after one cost ...
+    await _poke_beat(host)              # ... or, rewinding the loader, let this beat overwrite rollout 0
 
 
 def _poke_beat(host):
@@ -361,9 +362,10 @@ def _poke_beat(host):
 
 @pytest.mark.parametrize("poke", [_poke_x0, _poke_p, _poke_n, _poke_beat], ids=["x0", "p", "N", "beat"])
 def test_writes_while_busy_ignored(bench, poke):
-    """On the first busy cycle, a write of x0[0], p[0] or N, or an input beat: each would change
-    the costs if taken (rollouts 2, 3 enter stage 0 on the next cycle; rollout 0 reads stage 1's
-    bank 15 cycles later). Ignored, flagged ERR_BUSY alone, costs golden."""
+    """On the first busy cycle, a write of x0[0], p[0] or N (then a beat), or an input beat: each
+    would change the costs if taken (rollouts 2, 3 enter stage 0 on the next cycle; rollout 0
+    reads its bank again for its second iteration 15 cycles later). Ignored, flagged ERR_BUSY
+    alone, costs golden."""
     x0, p = problem(MODEL, 13)
     u = inputs(MODEL, CFG, NMAX, 13)
 
@@ -432,6 +434,10 @@ def test_start_waits_for_parameters_to_settle():
 
 # -- widths ---------------------------------------------------------------------------------------
 
+QUIET = pytest.mark.filterwarnings("ignore::amaranth.hdl.UnusedElaboratable")   # built, never simulated
+
+
+@QUIET
 def test_index_width_checked():
     cfg = ArrayConfig(pipelines=3, horizon=2, stage_size=1, max_rollouts=2 ** 16 + 1, model="double_integrator")
     with pytest.raises(ValueError, match=r"max_rollouts 65537 \(on 3 pipelines\).*16-bit index field"):
@@ -440,6 +446,7 @@ def test_index_width_checked():
                                model="double_integrator"), MODEL)
 
 
+@QUIET
 def test_address_width_checked():
     with pytest.raises(ValueError, match=r"257 registers \(x0: 13, p: 243, N: 1\).*8-bit cfg_addr, which addresses 256"):
         RolloutArray(CFG, [], 13, 4, 243, 15, 2)

@@ -131,6 +131,7 @@ class RolloutArray(wiring.Component):
         wiring.connect(m, sched.sched, *(pipe.sched for pipe in self._pipes))
         for q, pipe in enumerate(self._pipes):
             wiring.connect(m, sched.feeds[q], pipe.feed)
-            wiring.connect(m, loader.banks[q], pipe.u)
+            m.d.comb += [pipe.u.we.eq(loader.bank.we & (loader.target == q)), pipe.u.addr.eq(loader.bank.addr),
+                         pipe.u.data.eq(loader.bank.data)]
             wiring.connect(m, pipe.o_cost, arbiter.i_costs[q])
         return m

@@ -36,7 +36,9 @@ class InputLoader(wiring.Component):
     i_u : In(stream.Signature(beat_layout(nu, horizon))), the host's beats; ready always high.
     n : In(range(NMAX + 1)), beats to take.   rewind, consume : In(1), restart counting from 0.
     lock : In(1), beats are refused, not overflowing.
-    banks : Out(:class:`~.interfaces.BankWrite`) x P, one per pipeline.
+    bank : Out(:class:`~.interfaces.BankWrite`), the beat taken this cycle (``we``), for the banks
+        of pipeline ``target`` (one shared port rather than P copies of the wide data).
+    target : Out(range(P)), the pipeline of the beat.
     loaded_all : Out(1), loaded == n.   overflow, refused : Out(1), a beat was dropped this cycle.
     """
 
@@ -47,14 +49,14 @@ class InputLoader(wiring.Component):
         super().__init__({
             "i_u": In(stream.Signature(beat_layout(nu, horizon))),
             "n": In(range(max_rollouts + 1)), "rewind": In(1), "consume": In(1), "lock": In(1),
-            "banks": Out(BankWrite(index_bits(rollouts_per_pipeline), nu * horizon)).array(pipelines),
+            "bank": Out(BankWrite(index_bits(rollouts_per_pipeline), nu * horizon)), "target": Out(range(pipelines)),
             "loaded_all": Out(1), "overflow": Out(1), "refused": Out(1),
         })
 
     def elaborate(self, platform):
         m = Module()
         P = self.pipelines
-        load_q = Signal(range(P))                       # the next beat's pipeline ...
+        load_q = self.target                            # the next beat's pipeline ...
         load_j = Signal(range(self.rpp + 1))            # ... and local index
         loaded = Signal(range(self.max_rollouts + 1))
         room = loaded < self.n
@@ -62,8 +64,7 @@ class InputLoader(wiring.Component):
         m.d.comb += [self.i_u.ready.eq(1), accept.eq(self.i_u.valid & room), self.loaded_all.eq(loaded == self.n),
                      self.overflow.eq(self.i_u.valid & ~room & ~self.lock),
                      self.refused.eq(self.i_u.valid & self.lock)]
-        for q, bank in enumerate(self.banks):
-            m.d.comb += [bank.we.eq(accept & (load_q == q)), bank.addr.eq(load_j), bank.data.eq(self.i_u.payload)]
+        m.d.comb += [self.bank.we.eq(accept), self.bank.addr.eq(load_j), self.bank.data.eq(self.i_u.payload)]
         with m.If(self.rewind | self.consume):
             m.d.sync += [loaded.eq(0), load_q.eq(0), load_j.eq(0)]
         with m.Elif(accept):
