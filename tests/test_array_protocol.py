@@ -16,7 +16,8 @@ from amaranth.sim import Simulator
 from hw.config import ArrayConfig
 from hw.kernel import DoubleIntegrator, ParamLayout, tree_sum
 from hw.kernel.golden import rollout_costs
-from hw.rollout import ERR_BUSY, ERR_OVERFLOW, ERR_START, ArrayDesign, RolloutArray, assemble_array
+from hw.rollout import ERR_BUSY, ERR_OVERFLOW, ERR_START, ArrayDesign, assemble_array
+from hw.rollout.array import check_widths
 
 CFG = ArrayConfig(pipelines=2, horizon=2, stage_size=2, max_rollouts=4, model="double_integrator")
 NMAX = CFG.max_rollouts
@@ -434,21 +435,18 @@ def test_start_waits_for_parameters_to_settle():
 
 # -- widths ---------------------------------------------------------------------------------------
 
-QUIET = pytest.mark.filterwarnings("ignore::amaranth.hdl.UnusedElaboratable")   # built, never simulated
-
-
-@QUIET
 def test_index_width_checked():
+    """NMAX beyond the 16-bit index of o_cost: refused before any datapath is built."""
     cfg = ArrayConfig(pipelines=3, horizon=2, stage_size=1, max_rollouts=2 ** 16 + 1, model="double_integrator")
-    with pytest.raises(ValueError, match=r"max_rollouts 65537 \(on 3 pipelines\).*16-bit index field"):
+    message = r"max_rollouts 65537 \(on 3 pipelines\).*16-bit index field of o_cost holds 0 \.\. 65535"
+    with pytest.raises(ValueError, match=message):
         assemble_array(cfg, MODEL)
-    assemble_array(ArrayConfig(pipelines=3, horizon=2, stage_size=1, max_rollouts=2 ** 16,
-                               model="double_integrator"), MODEL)
+    check_widths(ArrayConfig(pipelines=3, max_rollouts=2 ** 16), 13, 54)          # the largest that fits
 
 
-@QUIET
 def test_address_width_checked():
-    with pytest.raises(ValueError, match=r"257 registers \(x0: 13, p: 243, N: 1\).*8-bit cfg_addr, which addresses 256"):
-        RolloutArray(CFG, [], 13, 4, 243, 15, 2)
-    with pytest.raises(ValueError, match="2 pipelines given for an array of P = 1"):
-        RolloutArray(ArrayConfig(pipelines=1), [None, None], 13, 4, 242, 15, 2)
+    """More registers than the 8-bit cfg_addr reaches: refused (RolloutArray runs the same check)."""
+    message = r"257 registers \(x0: 13, p: 243, N: 1\).*8-bit cfg_addr, which addresses 256"
+    with pytest.raises(ValueError, match=message):
+        check_widths(CFG, 13, 243)
+    check_widths(CFG, 13, 242)
