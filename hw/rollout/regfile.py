@@ -18,7 +18,7 @@ need ``settle_cycles`` cycles to pass through their float cores after p changes.
 from a write of p until ``settle_cycles`` cycles later (and for that long after reset).
 """
 
-from amaranth.hdl import Module, Signal
+from amaranth.hdl import Module, Mux, Signal
 from amaranth.lib import wiring
 from amaranth.lib.wiring import In, Out
 
@@ -76,20 +76,19 @@ class RegisterFile(wiring.Component):
         m.d.comb += [write.eq(self.cfg_we & ~self.lock), self.refused.eq(self.cfg_we & self.lock),
                      self.announce.eq(write & (self.cfg_addr == self.n_addr))]
         p_write = Signal()
+        # An if-chain rather than a Switch: Yosys writes a Switch as a casez without a default,
+        # which Verilator flags (CASEINCOMPLETE); unmapped addresses change nothing either way.
         with m.If(write):
-            with m.Switch(self.cfg_addr):
-                for k in range(self.nx):
-                    with m.Case(k):
-                        m.d.sync += self.params.x0[k].eq(self.cfg_data)
-                for k in range(self.n_params):
-                    with m.Case(self.nx + k):
-                        m.d.sync += self.params.p[k].eq(self.cfg_data)
-                        m.d.comb += p_write.eq(1)
-                with m.Case(self.n_addr):
-                    ok = (self.cfg_data >= 1) & (self.cfg_data <= self.max_rollouts)
-                    m.d.sync += self.n.eq(0)
-                    with m.If(ok):
-                        m.d.sync += self.n.eq(self.cfg_data)
+            for k in range(self.nx):
+                with m.If(self.cfg_addr == k):
+                    m.d.sync += self.params.x0[k].eq(self.cfg_data)
+            for k in range(self.n_params):
+                with m.If(self.cfg_addr == self.nx + k):
+                    m.d.sync += self.params.p[k].eq(self.cfg_data)
+                    m.d.comb += p_write.eq(1)
+            with m.If(self.cfg_addr == self.n_addr):
+                ok = (self.cfg_data >= 1) & (self.cfg_data <= self.max_rollouts)
+                m.d.sync += self.n.eq(Mux(ok, self.cfg_data, 0))
 
         if self.settle_cycles == 0:
             m.d.comb += self.settled.eq(1)
