@@ -1,0 +1,177 @@
+"""The AXI top: an AXI4-Lite register file and two AXI4-Stream ports around the rollout array.
+
+A shell, not a rewrite: the array (:class:`hw.rollout.array.RolloutArray`, or the black box of its
+emitted module) keeps its ports and host protocol; this component drives them from the bus.
+
+Ports (AMD's names, so IP packagers infer the interfaces): ``aclk``; ``aresetn`` (active low,
+synchronous); ``s_axil_*`` (AXI4-Lite slave, :mod:`hw.bus.axil`, register map
+:mod:`hw.bus.regmap`); ``s_axis_u_*`` (input sequences, one beat per rollout: H * nu float32,
+word t * nu + c is channel c at step t, as the array's ``i_u``); ``m_axis_cost_*`` (64-bit beats:
+rollout index in [15:0], cost float32 bits in [63:32], ``tlast`` on the batch's N-th cost); ``irq``
+(level high while STATUS.DONE and CTRL.IRQ_EN are set; cleared by writing 1 to STATUS.DONE).
+
+Input back-pressure: ``s_axis_u_tready`` is high only while idle with fewer than N beats taken
+(and not in a cycle that writes a register to the array), so no beat is ever dropped; a beat whose
+``tlast`` differs from "this is beat N" sets STATUS.ERR_TLAST. A new batch needs N written again.
+
+Soft reset (CTRL.SOFT_RESET): one cycle later the array and every register of the map reset, as
+on ``aresetn``; the AXI4-Lite handshakes are not reset, so the write that asked for it completes.
+A stream beat in flight at that moment is abandoned (``m_axis_cost_tvalid`` falls).
+"""
+
+from amaranth.hdl import Cat, ClockDomain, Const, DomainRenamer, Module, Mux, Signal
+from amaranth.lib import data, wiring
+from amaranth.lib.wiring import In, Out
+
+from .axil import DECERR, OKAY, SLVERR, AxiLiteSlave, axil_members
+from .regmap import (ADDR_BITS, CTRL_IRQ_EN, CTRL_SOFT_RESET, CTRL_START, STATUS_BUSY, STATUS_DONE,
+                     STATUS_ERR_START, STATUS_ERR_TLAST)
+
+__all__ = ["AxiTop", "COST_BEAT_BITS"]
+
+COST_BEAT_BITS = 64
+
+
+class AxiTop(wiring.Component):
+    """AXI4-Lite + AXI4-Stream top around a rollout array (see the module docstring).
+
+    Parameters
+    ----------
+    array : the array component, or a black box with its ports; it runs in this top's reset
+        domain (``aresetn`` or soft reset).
+    regmap : :class:`hw.bus.regmap.RegisterMap` of the array's shape.
+    n_addr : the array's ``cfg_addr`` of N (:attr:`RolloutArray.n_addr`).
+    """
+
+    def __init__(self, array, regmap, n_addr):
+        cfg = regmap.cfg
+        self._array, self.regmap, self.n_addr = array, regmap, n_addr
+        u_bits = 32 * cfg.horizon * regmap.nu
+        if n_addr != regmap.nx + regmap.n_params:
+            raise ValueError(f"array N address {n_addr} is not nx + n_params = {regmap.nx + regmap.n_params}")
+        members = {"aclk": In(1), "aresetn": In(1)}
+        members.update({f"s_axil_{name}": member for name, member in axil_members(ADDR_BITS).items()})
+        members.update({"s_axis_u_tdata": In(u_bits), "s_axis_u_tvalid": In(1), "s_axis_u_tready": Out(1),
+                        "s_axis_u_tlast": In(1),
+                        "m_axis_cost_tdata": Out(COST_BEAT_BITS), "m_axis_cost_tvalid": Out(1),
+                        "m_axis_cost_tready": In(1), "m_axis_cost_tlast": Out(1), "irq": Out(1)})
+        super().__init__(members)
+
+    def elaborate(self, platform):
+        m = Module()
+        rm, arr = self.regmap, self._array
+        nx, n_p, nmax = rm.nx, rm.n_params, rm.cfg.max_rollouts
+
+        # Clocks: ``sync`` (bus handshakes) resets on aresetn; ``core`` (array, registers) also on soft reset.
+        soft_reset = Signal()
+        m.domains.sync = sync = ClockDomain(local=True)
+        m.domains.core = core = ClockDomain(local=True)
+        m.d.comb += [sync.clk.eq(self.aclk), sync.rst.eq(~self.aresetn),
+                     core.clk.eq(self.aclk), core.rst.eq(~self.aresetn | soft_reset)]
+        m.submodules.array = DomainRenamer("core")(arr)
+        m.submodules.axil = bus = AxiLiteSlave(ADDR_BITS)
+        for name in bus.signature.members:
+            if name in axil_members(ADDR_BITS):
+                port = getattr(self, f"s_axil_{name}")
+                inner = getattr(bus, name)
+                m.d.comb += inner.eq(port) if bus.signature.members[name].flow == In else port.eq(inner)
+
+        # Registers of the map (core domain).
+        n = Signal(range(nmax + 1))
+        u_count = Signal(range(nmax + 1))
+        cost_count = Signal(range(nmax + 1))
+        irq_en, done, err_tlast = Signal(), Signal(), Signal()
+        x0 = Signal(data.ArrayLayout(32, nx))
+        p = Signal(data.ArrayLayout(32, n_p))
+        busy = arr.busy
+
+        # Writes: decode, answer, then act only on OKAY.
+        addr, wdata = bus.wr_addr, bus.wr_data
+        start_ok = ~busy & (n != 0) & (u_count == n)
+        start_bit = (wdata & CTRL_START).any() & ~(wdata & CTRL_SOFT_RESET).any()    # soft reset wins
+        resp = Signal(2)
+        ok = Signal()
+        m.d.comb += [bus.wr_resp.eq(resp), ok.eq(bus.wr_en & (resp == OKAY))]
+        with m.Switch(addr):
+            for reg in rm.registers:
+                with m.Case(reg.offset):
+                    if reg.access == "ro":
+                        m.d.comb += resp.eq(SLVERR)
+                    else:
+                        refuse = bus.wr_strb != 0xF
+                        if reg.busy_locked:
+                            refuse |= busy
+                        if reg.name == "N":
+                            refuse |= (wdata == 0) | (wdata > nmax)
+                        if reg.name == "CTRL":
+                            refuse |= start_bit & ~start_ok
+                        m.d.comb += resp.eq(Mux(refuse, SLVERR, OKAY))
+            with m.Default():
+                m.d.comb += resp.eq(DECERR)
+
+        cfg_we = Signal()
+        start = Signal()
+        m.d.comb += arr.cfg_data.eq(wdata)
+        with m.If(ok):
+            for k in range(nx):
+                with m.If(addr == rm.x0(k)):
+                    m.d.core += x0[k].eq(wdata)
+                    m.d.comb += [cfg_we.eq(1), arr.cfg_addr.eq(k)]
+            for k in range(n_p):
+                with m.If(addr == rm.params(k)):
+                    m.d.core += p[k].eq(wdata)
+                    m.d.comb += [cfg_we.eq(1), arr.cfg_addr.eq(nx + k)]
+            with m.If(addr == rm["N"].offset):
+                m.d.core += [n.eq(wdata), u_count.eq(0), done.eq(0), err_tlast.eq(0)]
+                m.d.comb += [cfg_we.eq(1), arr.cfg_addr.eq(self.n_addr)]
+            with m.If(addr == rm["CTRL"].offset):
+                m.d.core += irq_en.eq((wdata & CTRL_IRQ_EN).any())
+                m.d.sync += soft_reset.eq((wdata & CTRL_SOFT_RESET).any())
+                m.d.comb += start.eq(start_bit)
+            with m.If(addr == rm["STATUS"].offset):
+                with m.If((wdata & STATUS_DONE).any()):
+                    m.d.core += done.eq(0)
+                with m.If((wdata & STATUS_ERR_TLAST).any()):
+                    m.d.core += err_tlast.eq(0)
+        with m.If(soft_reset):
+            m.d.sync += soft_reset.eq(0)
+        m.d.comb += [arr.cfg_we.eq(cfg_we), arr.start.eq(start)]
+        with m.If(start):
+            m.d.core += cost_count.eq(0)
+
+        # Reads.
+        at = lambda mask, value: value << (mask.bit_length() - 1)           # a field at its mask's lsb
+        status = (at(STATUS_BUSY, busy) | at(STATUS_DONE, done) | at(STATUS_ERR_START, arr.error)
+                  | at(STATUS_ERR_TLAST, err_tlast))
+        values = {"CTRL": irq_en << 2, "STATUS": status, "N": n, "U_COUNT": u_count, "COST_COUNT": cost_count}
+        values.update({f"X0_{k}": x0[k] for k in range(nx)})
+        values.update({f"PARAMS_{k}": p[k] for k in range(n_p)})
+        m.d.comb += bus.rd_resp.eq(DECERR)
+        with m.Switch(bus.rd_addr):
+            for reg in rm.registers:
+                with m.Case(reg.offset):
+                    value = reg.value if reg.value is not None else values[reg.name]
+                    m.d.comb += [bus.rd_data.eq(value), bus.rd_resp.eq(OKAY)]
+
+        # Input stream: back-pressure instead of the array's drop-and-flag; TLAST checked.
+        in_ok = Signal()
+        m.d.comb += [self.s_axis_u_tready.eq(~busy & (u_count < n) & ~cfg_we & ~start),
+                     in_ok.eq(self.s_axis_u_tvalid & self.s_axis_u_tready),
+                     arr.i_u.valid.eq(in_ok), arr.i_u.payload.eq(self.s_axis_u_tdata)]
+        with m.If(in_ok):
+            m.d.core += u_count.eq(u_count + 1)
+            with m.If(self.s_axis_u_tlast != (u_count + 1 == n)):
+                m.d.core += err_tlast.eq(1)
+
+        # Output stream: (index, cost), TLAST on the N-th cost, which also raises DONE.
+        out = arr.o_cost
+        last = cost_count + 1 == n
+        m.d.comb += [self.m_axis_cost_tdata.eq(Cat(out.payload.index, Const(0, 16), out.payload.cost)),
+                     self.m_axis_cost_tvalid.eq(out.valid), out.ready.eq(self.m_axis_cost_tready),
+                     self.m_axis_cost_tlast.eq(last)]
+        with m.If(out.valid & out.ready):
+            m.d.core += cost_count.eq(cost_count + 1)
+            with m.If(last):
+                m.d.core += done.eq(1)
+        m.d.comb += self.irq.eq(done & irq_en)
+        return m
