@@ -3,7 +3,7 @@
 Modules, leaves first: float cores (``fp32_<op>_l<latency>``), the rollout and terminal datapaths
 (``<model>_rollout_dp``, ``<model>_terminal_dp``), the stage (``<model>_stage_s<S>_r<R>``), the
 terminal stage, the pipeline (``<model>_pipeline_k<K>_s<S>_r<R>``) and the top
-(``mppi_array_<tag>``). Only instance statements depend on P and K. ``<model>`` is
+(``mppi_array_<tag>``), then the AXI top around it (``mppi_axi_<tag>``, :mod:`hw.bus.top`). Only instance statements depend on P and K. ``<model>`` is
 :attr:`hw.config.ArrayConfig.model_tag`: the model's name, with the vehicle's hash when the vehicle
 is not the default, since the datapaths hold the vehicle's constants.
 """
@@ -11,6 +11,7 @@ is not the default, since the datapaths hold the vehicle's constants.
 from dataclasses import dataclass
 from pathlib import Path
 
+from hw.bus import AxiTop, RegisterMap
 from hw.dataflow import Datapath
 from hw.emit import ModuleLibrary
 from hw.fp import core_name, make_core
@@ -37,6 +38,8 @@ class ArrayDesign:
     loop_cycles: int              # L: stage recirculation period
     rollouts_per_pipeline: int    # R
     n_addr: int                   # register address of N
+    axi_top: str = ""             # the AXI4-Lite / AXI4-Stream top around ``top`` (:mod:`hw.bus.top`)
+    regmap: object = None         # its :class:`hw.bus.RegisterMap`
 
     def batch_cycles(self, n):
         """Cycles from ``start`` to the last cost entering a FIFO, for a batch of ``n`` rollouts."""
@@ -85,8 +88,11 @@ def build_array(cfg, latencies=None):
     array = RolloutArray(cfg, pipes, nx, nu, n_p, rollout_dp.latency + 1, R)
     top = f"mppi_array_{cfg.tag}"
     lib.emit_top(array, top)
+    regmap = RegisterMap(cfg, nx, nu, n_p)
+    axi_top = f"mppi_axi_{cfg.tag}"
+    lib.emit_top(AxiTop(lib.instance(top, None), regmap, array.n_addr), axi_top)
     return ArrayDesign(cfg, top, lib, array, rollout_dp.latency, terminal_dp.latency, rollout_dp.latency + 1, R,
-                       array.n_addr)
+                       array.n_addr, axi_top, regmap)
 
 
 def write_array(cfg, out_dir, latencies=None):
