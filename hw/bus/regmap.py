@@ -11,7 +11,8 @@ Access kinds: ``ro`` read-only (a write answers SLVERR), ``rw`` read-write, ``w1
 clear, ``wo`` write-only (reads as 0). Writes that would change a running batch's result (N, x0,
 params, CTRL.START) answer SLVERR while busy; addresses outside the map answer DECERR; a write
 whose byte strobes are not all set (``WSTRB != 0xF``) answers SLVERR. An erroring access changes
-nothing.
+nothing. Address bits [1:0] are ignored: an access is to the word holding that byte address, and
+which bytes it writes is WSTRB's business.
 """
 
 import json

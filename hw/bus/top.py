@@ -86,7 +86,8 @@ class AxiTop(wiring.Component):
         busy = arr.busy
 
         # Writes: decode, answer, then act only on OKAY.
-        addr, wdata = bus.wr_addr, bus.wr_data
+        word = lambda byte_addr: Cat(Const(0, 2), byte_addr[2:])       # AXI: the low address bits of a
+        addr, wdata = word(bus.wr_addr), bus.wr_data                   # 32-bit access are the strobes' business
         start_ok = ~busy & (n != 0) & (u_count == n)
         start_bit = (wdata & CTRL_START).any() & ~(wdata & CTRL_SOFT_RESET).any()    # soft reset wins
         resp = Signal(2)
@@ -147,7 +148,7 @@ class AxiTop(wiring.Component):
         values.update({f"X0_{k}": x0[k] for k in range(nx)})
         values.update({f"PARAMS_{k}": p[k] for k in range(n_p)})
         m.d.comb += bus.rd_resp.eq(DECERR)
-        with m.Switch(bus.rd_addr):
+        with m.Switch(word(bus.rd_addr)):
             for reg in rm.registers:
                 with m.Case(reg.offset):
                     value = reg.value if reg.value is not None else values[reg.name]
