@@ -9,92 +9,32 @@ compared as uint32, never as floats.
 
 import itertools
 import json
-import logging
 import os
 import random
 
 import cocotb
-from cocotb.clock import Clock
 from cocotb.triggers import ClockCycles, RisingEdge
-from cocotbext.axi import (AxiLiteBus, AxiLiteMaster, AxiResp, AxiStreamBus, AxiStreamFrame, AxiStreamSink,
-                           AxiStreamSource)
+from cocotbext.axi import AxiResp, AxiStreamFrame
+
+from .axi_host import AxiHost
 
 SPEC = json.loads(open(os.environ["AXI_SPEC"]).read()) if "AXI_SPEC" in os.environ else None
 
 
-class TB:
-    """The AXI top with a register master, an input source and a cost sink, out of reset."""
+class TB(AxiHost):
+    """The host driver, with the batches of the spec (``u`` in hex, ``golden`` uint32 costs)."""
 
     def __init__(self, dut):
-        self.dut = dut
-        self.regs = {r["name"]: r for r in SPEC["regmap"]["registers"]}
-        self.beat_bytes = SPEC["beat_bytes"]
-        cocotb.start_soon(Clock(dut.aclk, 10, unit="ns").start())
-        self.axil = AxiLiteMaster(AxiLiteBus.from_prefix(dut, "s_axil"), dut.aclk, dut.aresetn, reset_active_level=False)
-        self.source = AxiStreamSource(AxiStreamBus.from_prefix(dut, "s_axis_u"), dut.aclk, dut.aresetn,
-                                      reset_active_level=False)
-        self.sink = AxiStreamSink(AxiStreamBus.from_prefix(dut, "m_axis_cost"), dut.aclk, dut.aresetn,
-                                  reset_active_level=False)
-        for driver in (self.axil.write_if, self.axil.read_if, self.source, self.sink):
-            driver.log.setLevel(logging.WARNING)          # one INFO line per transfer costs more than the RTL
-
-    async def reset(self):
-        self.dut.aresetn.value = 0
-        await ClockCycles(self.dut.aclk, 4)
-        self.dut.aresetn.value = 1
-        await ClockCycles(self.dut.aclk, 2)
-
-    def addr(self, name):
-        return self.regs[name]["offset"]
-
-    async def write(self, name_or_addr, value, expect=AxiResp.OKAY):
-        addr = self.addr(name_or_addr) if isinstance(name_or_addr, str) else name_or_addr
-        resp = await self.axil.write(addr, int(value).to_bytes(4, "little"))
-        assert resp.resp == expect, f"write {name_or_addr} = {value:#x}: {resp.resp!r}, expected {expect!r}"
-
-    async def read(self, name_or_addr, expect=AxiResp.OKAY):
-        addr = self.addr(name_or_addr) if isinstance(name_or_addr, str) else name_or_addr
-        resp = await self.axil.read(addr, 4)
-        assert resp.resp == expect, f"read {name_or_addr}: {resp.resp!r}, expected {expect!r}"
-        return int.from_bytes(resp.data, "little")
+        super().__init__(dut, SPEC["regmap"], SPEC["beat_bytes"])
 
     async def load(self, batch):
-        """Write N, x0 and params, send the inputs as one frame (TLAST on the last beat)."""
-        await self.write("N", len(batch["golden"]))
-        for k, word in enumerate(batch["x0"]):
-            await self.write(f"X0_{k}", word)
-        for k, word in enumerate(batch["p"]):
-            await self.write(f"PARAMS_{k}", word)
-        await self.source.send(AxiStreamFrame(bytes.fromhex(batch["u"])))
-        await self.source.wait()
-        await self.until(lambda: self.read("U_COUNT"), len(batch["golden"]))
-
-    async def until(self, read, value, tries=200):
-        """Poll ``await read()`` until it equals ``value`` (at most ``tries`` reads)."""
-        for _ in range(tries):
-            if (got := await read()) == value:
-                return
-        raise AssertionError(f"still {got:#x} after {tries} reads, expected {value:#x}")
-
-    async def costs(self, n):
-        """One frame from the cost sink, as {index: cost uint32}; checks it holds exactly n beats."""
-        frame = await self.sink.recv()
-        data = bytes(frame.tdata)
-        assert len(data) == 8 * n, f"cost frame of {len(data) // 8} beats for a batch of {n} (TLAST misplaced)"
-        out = {}
-        for k in range(n):
-            low = int.from_bytes(data[8 * k:8 * k + 4], "little")
-            assert low >> 16 == 0, f"index word {low:#x} has bits above 15"
-            out[low] = int.from_bytes(data[8 * k + 4:8 * k + 8], "little")
-        assert sorted(out) == list(range(n)), f"indices {sorted(out)} for a batch of {n}"
-        return out
+        await super().load(batch["x0"], batch["p"], bytes.fromhex(batch["u"]))
 
     async def run(self, batch, irq=False):
         await self.load(batch)
         await self.write("CTRL", 0b101 if irq else 0b001)
         got = await self.costs(len(batch["golden"]))
         assert [got[i] for i in range(len(got))] == batch["golden"], "costs differ from the golden model"
-        return got
 
 
 def random_pauses(seed, p_pause):

@@ -8,6 +8,7 @@ socket, exactly as a host would talk to the accelerator over a bus. Same interfa
 configuration's model and vehicle.
 """
 
+import json
 import secrets
 import tempfile
 import threading
@@ -22,7 +23,7 @@ from hw.rollout import build_array
 
 from .runner import BUILD_ROOT, build, check_simulator, run_test
 
-__all__ = ["RTLEngine", "build_array_sim"]
+__all__ = ["RTLEngine", "build_array_sim", "BUSES"]
 
 
 def _pack_rows(bits):
@@ -30,13 +31,17 @@ def _pack_rows(bits):
     return [int.from_bytes(row.astype("<u4").tobytes(), "little") for row in bits]
 
 
-def build_array_sim(cfg, simulator):
-    """Emit and compile the array for ``cfg``; returns ``(design, runner, build_dir)``."""
+BUSES = ("native", "axi")
+
+
+def build_array_sim(cfg, simulator, bus="native"):
+    """Emit and compile the array for ``cfg`` (``bus="axi"``: its AXI top); returns ``(design, runner, build_dir)``."""
     check_simulator(simulator)
     design = build_array(cfg)
     files = design.library.write(BUILD_ROOT / "verilog" / "array" / cfg.tag)
-    build_dir = BUILD_ROOT / "sim" / simulator / design.top
-    return design, build(simulator, files, design.top, build_dir), build_dir
+    top = design.axi_top if bus == "axi" else design.top
+    build_dir = BUILD_ROOT / "sim" / simulator / top
+    return design, build(simulator, files, top, build_dir), build_dir
 
 
 class RTLEngine(EngineBase):
@@ -48,20 +53,29 @@ class RTLEngine(EngineBase):
     simulator : {"verilator", "icarus"}
     ready_probability : float in (0, 1], chance the host accepts a cost on a given cycle
         (back-pressure on ``o_cost``; 1 = always ready).
+    bus : {"native", "axi"}: drive the array's own ports (:mod:`sim.bridge_tb`), or its AXI top
+        (:mod:`hw.bus.top`) through cocotbext-axi (:mod:`sim.axi_bridge_tb`).
     """
 
-    def __init__(self, cfg=ArrayConfig(), simulator="verilator", ready_probability=1.0, seed=0):
+    def __init__(self, cfg=ArrayConfig(), simulator="verilator", ready_probability=1.0, seed=0, bus="native"):
         check_simulator(simulator)
         if not 0 < ready_probability <= 1:
             raise ValueError(f"ready_probability must be in (0, 1], not {ready_probability!r}")
+        if bus not in BUSES:
+            raise ValueError(f"Unknown bus {bus!r}; expected one of {', '.join(BUSES)}")
         super().__init__(cfg)
         self.simulator = simulator
+        self.bus = bus
         self.ready_probability = ready_probability
         self._seed = seed
         self.last_cycles = None            # cycles from start to done of the last batch
-        self.design, self._runner, self._build_dir = build_array_sim(cfg, simulator)
+        self.design, self._runner, self._build_dir = build_array_sim(cfg, simulator, bus)
         self._log = self._build_dir / "bridge.log"
         self._tmp = tempfile.TemporaryDirectory(prefix="bridge_")
+        self._axi_spec = Path(self._tmp.name) / "axi_spec.json"
+        model = cfg.build_model()
+        self._axi_spec.write_text(json.dumps({"regmap": self.design.regmap.to_dict(),
+                                              "beat_bytes": 4 * cfg.horizon * model.nu}))
         address = str(Path(self._tmp.name) / "socket")
         key = secrets.token_hex(16)
         self._listener = Listener(address, family="AF_UNIX", authkey=key.encode())
@@ -76,9 +90,12 @@ class RTLEngine(EngineBase):
                                f"log: {self._log}")
 
     def _simulate(self, address, key):
+        axi = self.bus == "axi"
         try:
-            run_test(self._runner, self.design.top, "sim.bridge_tb", self._build_dir,
-                     extra_env={"BRIDGE_ADDRESS": address, "BRIDGE_AUTHKEY": key}, log_file=self._log)
+            run_test(self._runner, self.design.axi_top if axi else self.design.top,
+                     "sim.axi_bridge_tb" if axi else "sim.bridge_tb", self._build_dir,
+                     extra_env={"BRIDGE_ADDRESS": address, "BRIDGE_AUTHKEY": key, "AXI_SPEC": str(self._axi_spec)},
+                     log_file=self._log)
         except BaseException as error:            # includes SystemExit from cocotb's runner
             self._sim_error = error
         finally:
@@ -100,6 +117,9 @@ class RTLEngine(EngineBase):
         ``extra_u``: (M, H, nu) input sequences sent after the N announced ones; ``poke_while_busy``: the
         cycle after start at which to pulse start, a register write and an input beat together.
         """
+        if self.bus == "axi" and (extra_u is not None or poke_while_busy is not None):
+            raise ValueError("extra_u and poke_while_busy test the native protocol; the AXI top refuses those "
+                             "operations itself (see tests/test_axi.py)")
         x0 = np.asarray(x0, dtype=np.float32)
         u_seq = np.asarray(u_seq, dtype=np.float32)
         n = u_seq.shape[0]
@@ -133,7 +153,9 @@ class RTLEngine(EngineBase):
         return j.view(np.float32)
 
     def start_pulse(self):
-        """Pulse ``start`` alone; returns the error flags and busy after it (protocol tests)."""
+        """Pulse ``start`` alone; returns the error flags and busy after it (protocol tests, native bus)."""
+        if self.bus == "axi":
+            raise ValueError("start_pulse drives the native protocol; not available with bus='axi'")
         return self._request({"cmd": "start"})
 
     def close(self):

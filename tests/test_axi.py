@@ -8,12 +8,17 @@ import time
 import numpy as np
 import pytest
 
+from host.closed_loop import fly
 from host.engines import GoldenEngine
+from host.scenario import load_scenario, parse_overrides
 from hw.bus import RegisterMap
 from hw.config import ArrayConfig
 from hw.rollout import build_array
+from sim.engines import RTLEngine
 from sim.runner import BUILD_ROOT, build, run_test
 
+# The array of tests/test_array.py and tests/test_closed_loop.py (quadrotor P = 2, H = 6, S = 3, NMAX = 64).
+SMALL_ARRAY = ["rollouts=64", "horizon=6", "array.pipelines=2", "array.stage_size=3"]
 SHAPE = ArrayConfig(pipelines=2, horizon=6, stage_size=3, max_rollouts=8, model="double_integrator")
 
 
@@ -45,7 +50,8 @@ def design():
 @pytest.mark.parametrize("simulator", ["verilator", "icarus"])
 def test_axi_top_with_cocotbext_axi(design, simulator, tmp_path, record_property):
     model = SHAPE.build_model()
-    batches = [make_batch(SHAPE, model, n, seed) for seed, n in enumerate((SHAPE.max_rollouts, 3, 1, 5))]
+    sizes = (SHAPE.max_rollouts, 3, 1, 5) if simulator == "verilator" else (SHAPE.max_rollouts, 1)   # Icarus: slower
+    batches = [make_batch(SHAPE, model, n, seed) for seed, n in enumerate(sizes)]
     spec = {"regmap": design.regmap.to_dict(), "beat_bytes": 4 * SHAPE.horizon * model.nu, "nmax": SHAPE.max_rollouts,
             "nx": model.nx, "n_params": model.params.size, "batches": batches}
     (tmp_path / "spec.json").write_text(json.dumps(spec))
@@ -73,3 +79,25 @@ def test_register_map_outputs():
     assert "| `0x048` | N | rw |" in rm.to_markdown()
     with pytest.raises(ValueError, match="params of 1000 words do not fit the 896-word params window"):
         RegisterMap(SHAPE, 4, 2, 1000)
+
+
+@pytest.mark.xdist_group("array_p2_h6_s3")                 # beside the native engine of this shape
+def test_closed_loop_through_axi(record_property):
+    """MPPI flown through the AXI top (RTLEngine bus="axi", cocotbext-axi on Verilator, with cost
+    back-pressure) is byte-identical to the golden model over 30 control steps."""
+    scenario = load_scenario("obstacle", parse_overrides(SMALL_ARRAY + ["duration_s=0.60"]))
+    cfg = scenario.array_config()
+    with GoldenEngine(cfg) as golden:
+        expected = fly(scenario, golden, progress=False)
+    with RTLEngine(cfg, "verilator", ready_probability=0.7, bus="axi") as rtl:
+        flown = fly(scenario, rtl, progress=False)
+        assert rtl.design.axi_top == f"mppi_axi_{cfg.tag}"
+    assert expected.commands.shape == (30, 4)
+    assert expected.commands.tobytes() == flown.commands.tobytes()
+    assert expected.states.tobytes() == flown.states.tobytes()
+    record_property("vectors", ("closed-loop steps through AXI, verilator", len(flown.commands)))
+
+
+def test_bad_bus_rejected_before_build():
+    with pytest.raises(ValueError, match="Unknown bus 'apb'; expected one of native, axi"):
+        RTLEngine(SHAPE, "verilator", bus="apb")

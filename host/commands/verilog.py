@@ -34,6 +34,8 @@ def run(args):
         print(f"  {name:<44} {len(text.splitlines()):>6} lines")
     print(f"  rollout datapath latency {design.rollout_latency} cycles, stage loop {design.loop_cycles} cycles, "
           f"{cfg.rollouts_per_cycle:g} rollouts/cycle")
+    regs = design.regmap.write(args.out / cfg.tag)
+    print(f"AXI top {design.axi_top} (AXI4-Lite + AXI4-Stream); register map: {', '.join(map(str, regs))}")
     if args.lint:
         from sim.lint import lint
         warnings = sum(len(lint(path, path.stem)) for path in cores)

@@ -17,6 +17,7 @@ which bytes it writes is WSTRB's business.
 
 import json
 from dataclasses import asdict, dataclass, field
+from pathlib import Path
 
 from hw.kernel import MODELS
 
@@ -177,3 +178,14 @@ class RegisterMap:
                   f"{self.nu} + c); m_axis_cost: 64 bits, rollout index in [15:0], cost (float32) in [63:32]. */",
                   f"#define MPPI_U_BEAT_WORDS {self.cfg.horizon * self.nu}u", "", f"#endif /* {guard} */", ""]
         return "\n".join(lines)
+
+    def write(self, out_dir):
+        """Write ``mppi_accel_regs.h``, ``.json`` and ``.md`` into ``out_dir``; returns the paths."""
+        out_dir = Path(out_dir)
+        out_dir.mkdir(parents=True, exist_ok=True)
+        paths = []
+        for suffix, text in ((".h", self.to_c_header()), (".json", self.to_json()), (".md", self.to_markdown())):
+            path = out_dir / f"mppi_accel_regs{suffix}"
+            path.write_text(text)
+            paths.append(path)
+        return paths

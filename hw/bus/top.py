@@ -70,11 +70,9 @@ class AxiTop(wiring.Component):
                      core.clk.eq(self.aclk), core.rst.eq(~self.aresetn | soft_reset)]
         m.submodules.array = DomainRenamer("core")(arr)
         m.submodules.axil = bus = AxiLiteSlave(ADDR_BITS)
-        for name in bus.signature.members:
-            if name in axil_members(ADDR_BITS):
-                port = getattr(self, f"s_axil_{name}")
-                inner = getattr(bus, name)
-                m.d.comb += inner.eq(port) if bus.signature.members[name].flow == In else port.eq(inner)
+        for name, member in axil_members(ADDR_BITS).items():           # s_axil_<name> <-> the slave's <name>
+            port, inner = getattr(self, f"s_axil_{name}"), getattr(bus, name)
+            m.d.comb += inner.eq(port) if member.flow == In else port.eq(inner)
 
         # Registers of the map (core domain).
         n = Signal(range(nmax + 1))
