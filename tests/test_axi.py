@@ -3,6 +3,8 @@ streams, irq, TLAST checking, soft reset mid-batch, and costs bit-exact (uint32)
 model, on Verilator and Icarus. The cocotb side is :mod:`sim.axi_tb`."""
 
 import json
+import shutil
+import subprocess
 import time
 
 import numpy as np
@@ -66,7 +68,7 @@ def test_axi_top_with_cocotbext_axi(design, simulator, tmp_path, record_property
     record_property("vectors", (f"AXI top costs on {simulator}", sum(len(b["golden"]) for b in batches) + 2 * 8))
 
 
-def test_register_map_outputs():
+def test_register_map_outputs(tmp_path):
     """The map's Markdown, JSON and C header agree on the offsets; a shape too big is refused."""
     model = SHAPE.build_model()
     rm = RegisterMap(SHAPE, model.nx, model.nu, model.params.size)
@@ -77,6 +79,11 @@ def test_register_map_outputs():
     assert "#define MPPI_N_OFFSET 0x048u" in header and "#define MPPI_STATUS_DONE (1u << 1)" in header
     assert f"#define MPPI_PARAMS_COUNT {model.params.size}u" in header
     assert "| `0x048` | N | rw |" in rm.to_markdown()
+    if shutil.which("cc"):                                  # the header is valid C an embedded host can use
+        src = tmp_path / "use.c"
+        src.write_text(header + "unsigned f(void) { return MPPI_PARAMS_OFFSET(MPPI_PARAMS_COUNT - 1u) + "
+                       "MPPI_STATUS_DONE + MPPI_MAGIC_VALUE; }\n")
+        subprocess.run(["cc", "-std=c99", "-Wall", "-Werror", "-fsyntax-only", str(src)], check=True)
     with pytest.raises(ValueError, match="params of 1000 words do not fit the 896-word params window"):
         RegisterMap(SHAPE, 4, 2, 1000)
 
