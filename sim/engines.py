@@ -4,9 +4,9 @@
 configuration under ``build/``), starts the simulator once as a separate process running the
 :mod:`sim.bridge_tb` testbench, and sends it one batch per :meth:`RTLEngine.costs` call over a local
 socket, exactly as a host would talk to the accelerator over a bus. With ``bus="axi"`` the simulated
-top is the AXI shell (:mod:`hw.bus.top`) and :mod:`sim.axi_bridge_tb` drives it through cocotbext-axi. Same interface
-(:mod:`hw.engine_protocol`) and same bits as the golden engine; the RTL is built from the
-configuration's model and vehicle.
+top is the AXI shell (:mod:`hw.bus.top`) and :mod:`sim.axi_bridge_tb` drives it through
+cocotbext-axi. Same interface (:mod:`hw.engine_protocol`) and same bits as the golden engine; the RTL
+is built from the configuration's model and vehicle.
 """
 
 import json
