@@ -101,9 +101,12 @@ class RegisterMap:
             Register("STATUS", 0x044, "w1c", "status; write 1 to a W1C bit to clear it", fields=(
                 Field("BUSY", 0, 1, "ro", "a batch is running"),
                 Field("DONE", 1, 1, "w1c", "sticky: a batch completed (every cost sent); drives irq"),
-                Field("ERR_START", 4, 1, "ro", "array: a start was refused (cleared by writing N)"),
-                Field("ERR_OVERFLOW", 5, 1, "ro", "array: an input beyond N (cleared by writing N)"),
-                Field("ERR_BUSY", 6, 1, "ro", "array: a write or input while busy (cleared by writing N)"),
+                Field("ERR_START", 4, 1, "ro", "array: a start was refused (cleared by writing N; the bus "
+                                               "answers SLVERR first, so through it this stays 0)"),
+                Field("ERR_OVERFLOW", 5, 1, "ro", "array: an input beyond N (cleared by writing N; stays 0: "
+                                                  "s_axis_u back-pressures instead)"),
+                Field("ERR_BUSY", 6, 1, "ro", "array: a write or input while busy (cleared by writing N; stays 0: "
+                                              "the bus refuses those)"),
                 Field("ERR_TLAST", 7, 1, "w1c", "sticky: s_axis_u TLAST not on exactly the batch's last beat "
                                                 "(also cleared by writing N)"))),
             Register("N", 0x048, "rw", f"batch size 1..{cfg.max_rollouts}; writing it announces a batch "
