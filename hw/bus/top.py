@@ -145,12 +145,13 @@ class AxiTop(wiring.Component):
         values = {"CTRL": irq_en << 2, "STATUS": status, "N": n, "U_COUNT": u_count, "COST_COUNT": cost_count}
         values.update({f"X0_{k}": x0[k] for k in range(nx)})
         values.update({f"PARAMS_{k}": p[k] for k in range(n_p)})
-        m.d.comb += bus.rd_resp.eq(DECERR)
         with m.Switch(word(bus.rd_addr)):
             for reg in rm.registers:
                 with m.Case(reg.offset):
                     value = reg.value if reg.value is not None else values[reg.name]
                     m.d.comb += [bus.rd_data.eq(value), bus.rd_resp.eq(OKAY)]
+            with m.Default():
+                m.d.comb += [bus.rd_data.eq(0), bus.rd_resp.eq(DECERR)]
 
         # Input stream: back-pressure instead of the array's drop-and-flag; TLAST checked.
         in_ok = Signal()
