@@ -37,6 +37,8 @@ def run(args):
         print(f"  {name:<44} {len(text.splitlines()):>6} lines")
     print(f"  rollout datapath latency {design.rollout_latency} cycles, stage loop {design.loop_cycles} cycles, "
           f"{cfg.rollouts_per_cycle:g} rollouts/cycle")
+    regs = design.regmap.write(args.out / cfg.tag)
+    print(f"AXI top {design.axi_top} (AXI4-Lite + AXI4-Stream); register map: {', '.join(map(str, regs))}")
     status = lint_and_report([*cores, *files]) if args.lint else 0
     print(f"done in {time.monotonic() - start:.1f} s")
     return status

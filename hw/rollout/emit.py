@@ -3,7 +3,8 @@
 Modules, leaves first: float cores (``fp32_<op>_l<latency>``), the rollout and terminal datapaths
 (``<model>_rollout_dp``, ``<model>_terminal_dp``), the stage (``<model>_stage_s<S>_r<R>``), the
 terminal stage, the pipeline (``<model>_pipeline_k<K>_s<S>_r<R>``) and the top
-(``mppi_array_<tag>``). Only instance statements depend on P and K. ``<model>`` is
+(``mppi_array_<tag>``), then the AXI top around it (``mppi_axi_<tag>``, :mod:`hw.bus.top`). Only
+instance statements depend on P and K. ``<model>`` is
 :attr:`hw.config.ArrayConfig.model_tag`: the model's name, with the vehicle's hash when the vehicle
 is not the default, since the datapaths hold the vehicle's constants.
 """
@@ -11,6 +12,7 @@ is not the default, since the datapaths hold the vehicle's constants.
 from dataclasses import dataclass
 from pathlib import Path
 
+from hw.bus import AxiTop, RegisterMap
 from hw.emit import ModuleLibrary
 
 from .array import RolloutArray
@@ -33,6 +35,8 @@ class ArrayDesign:
     rollouts_per_pipeline: int    # R
     n_addr: int                   # register address of N
     settle_cycles: int = 0        # the most a start waits for the parameters to settle
+    axi_top: str = ""             # the AXI4-Lite / AXI4-Stream top around ``top`` (:mod:`hw.bus.top`)
+    regmap: object = None         # its :class:`hw.bus.RegisterMap`
 
     def batch_cycles(self, n):
         """Cycles from ``start`` to the last cost entering a FIFO, for a batch of ``n`` rollouts
@@ -52,11 +56,15 @@ class ArrayDesign:
 def build_array(cfg, latencies=None):
     """Elaborate the array for ``cfg`` (an :class:`hw.config.ArrayConfig`) into an :class:`ArrayDesign`."""
     lib = ModuleLibrary()
-    built = assemble_array(cfg, cfg.build_model(), latencies, instance=lib.instance, name=cfg.model_tag)
+    model = cfg.build_model()
+    built = assemble_array(cfg, model, latencies, instance=lib.instance, name=cfg.model_tag)
     top = f"mppi_array_{cfg.tag}"
     lib.emit_top(built.array, top)
+    regmap = RegisterMap(cfg, model.nx, model.nu, model.params.size)
+    axi_top = f"mppi_axi_{cfg.tag}"
+    lib.emit_top(AxiTop(lib.instance(top, None), regmap, built.array.n_addr), axi_top)
     return ArrayDesign(cfg, top, lib, built.array, built.rollout_latency, built.terminal_latency, built.loop_cycles,
-                       built.rollouts_per_pipeline, built.array.n_addr, built.settle_cycles)
+                       built.rollouts_per_pipeline, built.array.n_addr, built.settle_cycles, axi_top, regmap)
 
 
 def write_array(cfg, out_dir, latencies=None):
