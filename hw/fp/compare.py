@@ -22,7 +22,7 @@ class FloatCompare(wiring.Component):
     op : {"lt", "le", "eq"}
     latency : int
         0 (combinational) to :attr:`MAX_LATENCY` = 2. Registers go after the result, then after the
-        magnitude comparisons.
+        magnitude comparisons (see :class:`~.pipeline.CutPlan`).
 
     Attributes
     ----------
@@ -35,14 +35,15 @@ class FloatCompare(wiring.Component):
     z: Out(1)
     o_valid: Out(1)
 
-    MAX_LATENCY = 2
-    _CUT_PRIORITY = (1, 0)
+    #: Estimated delay (ns, ECP5 speed 6) of each section: classify and compare, then combine.
+    SECTION_NS = (4.0, 1.5)
+    MAX_LATENCY = len(SECTION_NS)
 
     def __init__(self, op, latency=1):
         if op not in COMPARISONS:
             raise ValueError(f"Comparison must be one of {', '.join(COMPARISONS)}, not {op!r}")
         self.op = op
-        self._plan = CutPlan(latency, self._CUT_PRIORITY, op)
+        self._plan = CutPlan(latency, self.SECTION_NS, op)
         self.latency = latency
         super().__init__()
 

@@ -1,18 +1,22 @@
-"""The shared back end of every arithmetic core: normalise, then round to nearest even and pack.
+"""Shared pieces of the arithmetic cores: shifters, leading-zero count, round to nearest even, pack.
 
-An arithmetic core reduces its operands to a *raw* result ``(sign, exp, sig, sticky)``: a ``W``-bit
-unsigned significand whose top bit (bit ``W-1``) weighs ``2**(exp - 127)``, ``exp`` a signed biased
-exponent, and ``sticky`` set when non-zero bits were already discarded below ``sig``. The raw value
-need not be normalised. :func:`normalize` shifts it so that it is either normal (top bit set, biased
-exponent >= 1) or subnormal (biased exponent exactly 1, top bit clear); :func:`round_pack` then rounds
-the top 24 bits to nearest, ties to even, and packs them. Rounding carries propagate from fraction into
-exponent, so a subnormal that rounds up becomes the smallest normal and a value that rounds past the
-largest finite becomes infinity with no extra case. Overflow before rounding also gives infinity.
+An arithmetic core reduces its operands to a *normalised* result ``(sign, exp_n, sig_n, sticky)``: a
+``W``-bit unsigned significand ``sig_n`` whose top bit (bit ``W-1``) weighs ``2**(exp_n - 127)``,
+``exp_n`` a signed biased exponent, either normal (top bit set, ``exp_n >= 1``) or subnormal
+(``exp_n == 1``, top bit clear), and ``sticky`` set when non-zero bits were already discarded below
+``sig_n``. :func:`round_increment` rounds the top 24 bits to nearest, ties to even, into the packed
+magnitude; :func:`saturate_pack` turns a magnitude past the largest finite into infinity. Rounding
+carries propagate from fraction into exponent, so a subnormal that rounds up becomes the smallest
+normal and a value that rounds past the largest finite becomes infinity with no extra case.
+
+Shifters take their amount in *steps* (a power of two), so that a core can split one shift into a
+coarse and a fine shift with a register between them.
 """
 
 from amaranth.hdl import Cat, Const, Mux, Signal, signed
 
-__all__ = ["normalize", "round_pack", "leading_zeros", "EXP_SHAPE"]
+__all__ = ["leading_zeros", "shift_left", "shift_right_sticky", "saturate", "round_increment",
+           "saturate_pack", "EXP_SHAPE"]
 
 #: Shape of raw and normalised exponents: holds every exponent a binary32 add or multiply produces.
 EXP_SHAPE = signed(12)
@@ -37,63 +41,56 @@ def leading_zeros(value):
     return tree(0, size)[1]
 
 
-def normalize(m, exp, sig, *, may_underflow):
-    """Shift a raw significand to normal or subnormal form.
+def _steps(amount, step):
+    """``amount * step`` for a power-of-two ``step``, as a shift amount."""
+    if step < 1 or step & (step - 1):
+        raise ValueError(f"shift step must be a power of two, not {step!r}")
+    return Cat(Const(0, step.bit_length() - 1), amount)
 
-    Parameters
-    ----------
-    exp : signed value (:data:`EXP_SHAPE`), biased exponent of ``sig``'s top bit.
-    sig : unsigned value of width ``W`` >= 26.
-    may_underflow : bool
-        Whether ``exp`` can be below 1 (a product of small numbers). When false (addition, where
-        ``exp >= 2``) the right shifter that makes subnormals from such values is not built.
 
-    Returns
-    -------
-    (exp_n, sig_n, sticky) : the biased exponent (>= 1, and 1 for subnormals and zero), the shifted
-    ``W``-bit significand and the bits shifted out to the right (OR-reduced).
+def shift_left(value, amount, step=1):
+    """``value << (amount * step)``, truncated to ``len(value)`` bits."""
+    return (value << _steps(amount, step))[:len(value)]
+
+
+def shift_right_sticky(value, amount, step=1):
+    """``(value >> (amount * step), any 1 bit shifted out)``; the first keeps ``len(value)`` bits.
+
+    The shifted-out flag is an OR over ``step``-bit groups, each gated by ``amount > group``, so it
+    is built beside the shifter rather than after it.
     """
-    width = len(sig)
-    lz = Signal(range(width + 1), name="lz")
-    m.d.comb += lz.eq(leading_zeros(sig))
-    headroom = Signal(EXP_SHAPE, name="headroom")       # left shift that would land on exponent 1
-    m.d.comb += headroom.eq(exp - 1)
-    exp_n = Signal(EXP_SHAPE, name="exp_n")
-    sig_n = Signal(width, name="sig_n")
-    sticky = Signal(name="shift_sticky")
-    with m.If(lz == width):                              # zero: any exponent, pack as +-0
-        m.d.comb += [exp_n.eq(1), sig_n.eq(0), sticky.eq(0)]
-    with m.Elif(headroom >= lz):                         # normal result
-        m.d.comb += [exp_n.eq(exp - lz), sig_n.eq(sig << lz), sticky.eq(0)]
-    with m.Elif(headroom >= 0):                          # subnormal, shift left by less than lz
-        m.d.comb += [exp_n.eq(1), sig_n.eq(sig << headroom.as_unsigned()[:len(lz)]), sticky.eq(0)]
-    if may_underflow:
-        with m.Else():                                   # subnormal, shift right by 1 - exp
-            right = Signal(range(width + 1), name="right_shift")
-            with m.If(headroom < -width):
-                m.d.comb += right.eq(width)
-            with m.Else():
-                m.d.comb += right.eq((-headroom)[:len(right)])
-            wide = Signal(2 * width, name="right_wide")
-            m.d.comb += wide.eq(Cat(Const(0, width), sig) >> right)
-            m.d.comb += [exp_n.eq(1), sig_n.eq(wide[width:]), sticky.eq(wide[:width].any())]
-    return exp_n, sig_n, sticky
+    width = len(value)
+    shifted = (value >> _steps(amount, step))[:width]
+    groups = range(min(-(-width // step), 2 ** len(amount) - 1))
+    dropped = Cat(value[g * step:(g + 1) * step].any() & (amount > g) for g in groups).any()
+    return shifted, dropped
 
 
-def round_pack(m, sign, exp_n, sig_n, sticky):
-    """Round a normalised significand (see :func:`normalize`) to nearest even; return the 32 bits."""
+def saturate(value, bits):
+    """``min(value, 2**bits - 1)`` for an unsigned ``value``, in ``bits`` bits."""
+    return Mux(value[bits:].any(), 2 ** bits - 1, value[:bits])
+
+
+def round_increment(m, exp_n, sig_n, sticky):
+    """Round a normalised significand to nearest even; the packed magnitude, before saturation.
+
+    Returns ``(exp_n - 1) * 2**23 + kept + round_up``, where ``kept`` is the top 24
+    bits (hidden bit included: exact for normal and subnormal results alike, and the +1 of rounding
+    carries into the exponent).
+    """
     width = len(sig_n)
     kept = sig_n[width - 24:]                         # hidden bit + 23 fraction bits
     guard = sig_n[width - 25]
     rest = sig_n[:width - 25].any() | sticky
     round_up = guard & (rest | kept[0])
-    # (exp_n - 1) * 2**23 + kept counts the hidden bit into the exponent field: exact for normal and
-    # subnormal results alike, and the +1 of rounding carries into the exponent.
-    packed = Signal(signed(len(exp_n) + 24), name="packed")
-    m.d.comb += packed.eq(((exp_n - 1) << 23) + kept + round_up)
-    mag = Signal(31, name="mag")
-    with m.If(packed >= 0x7F800000):
-        m.d.comb += mag.eq(0x7F800000)
-    with m.Else():
-        m.d.comb += mag.eq(packed[:31])
-    return Cat(mag, sign)
+    field = Signal(EXP_SHAPE, name="exp_field")       # exponent field before rounding
+    m.d.comb += field.eq(exp_n - 1 + kept[23])
+    packed = Signal(len(field) + 24, name="packed")
+    m.d.comb += packed.eq(Cat(kept[:23], field) + round_up)
+    return packed
+
+
+def saturate_pack(sign, packed):
+    """32 result bits from :func:`round_increment`'s magnitude: infinity from ``0x7F800000`` up."""
+    overflow = packed[23:] >= 0xFF
+    return Cat(Mux(overflow, 0x7F800000, packed[:31]), sign)
