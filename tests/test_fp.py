@@ -21,6 +21,7 @@ import sim.runner
 from fp_vectors import CONSTRUCTED_CASES, NAMED_VALUES, RANDOM_KINDS, directed_pairs, mixed_pairs, random_pairs
 from hw.fp import (DEFAULT_LATENCY, MAX_LATENCY, OPS, REFERENCE, FloatAdd, FloatCompare, FloatMul,
                    assert_no_flush_to_zero, make_core)
+from hw.fp.pipeline import best_cuts
 from hw.fp.reference import ref_add, ref_eq, ref_le, ref_lt, ref_mul
 
 # The golden model is only golden with IEEE subnormals in this process.
@@ -37,8 +38,10 @@ SHOWN_MISMATCHES = 10
 
 
 def latencies(simulator, op):
-    """Latencies tested: 0 and the default everywhere, plus the maximum on Icarus (quick to build)."""
-    chosen = [0, DEFAULT_LATENCY[op]] + ([MAX_LATENCY[op]] if simulator == "icarus" else [])
+    """Latencies tested: the default and the maximum (every cut registered, so a value that skips a
+    cut shows) everywhere, plus 0 (combinational) on Icarus, quick to build: one Verilator build
+    fewer per op, the suite's time unchanged."""
+    chosen = [DEFAULT_LATENCY[op], MAX_LATENCY[op]] + ([0] if simulator == "icarus" else [])
     return sorted(set(chosen))
 
 
@@ -156,6 +159,21 @@ def assert_rejected(construct, message):
 @pytest.mark.parametrize("latency", [-1, 99, 1.5, True, "2"], ids=repr)
 def test_core_rejects_latency(construct, latency):
     assert_rejected(lambda: construct(latency), re.escape(f"not {latency!r}"))
+
+
+@pytest.mark.parametrize("core", [FloatAdd, FloatMul, FloatCompare], ids=lambda c: c.__name__)
+def test_cut_plans(core):
+    """Each latency registers that many cuts, the output first; the estimated longest piece never grows."""
+    delays = core.SECTION_NS
+    assert core.MAX_LATENCY == len(delays)
+    longest = []
+    for latency in range(core.MAX_LATENCY + 1):
+        cuts = sorted(best_cuts(delays, latency))
+        assert len(cuts) == latency and (latency == 0 or cuts[-1] == len(delays) - 1), (latency, cuts)
+        bounds = [-1] + cuts + ([] if latency else [len(delays) - 1])
+        longest.append(max(sum(delays[lo + 1:hi + 1]) for lo, hi in zip(bounds, bounds[1:])))
+    assert longest == sorted(longest, reverse=True), longest
+    assert sorted(best_cuts((1, 1, 1, 1), 2)) == [1, 3] and sorted(best_cuts((5, 1, 1, 1), 2)) == [0, 3]
 
 
 def test_compare_rejects_unknown_op():

@@ -49,7 +49,7 @@ class FloatAdd(wiring.Component):
     o_valid: Out(1)
 
     #: Estimated delay (ns, ECP5 speed 6) of each section, in dataflow order.
-    SECTION_NS = (3.0, 2.5, 3.0, 3.5, 3.0, 5.0, 2.5, 2.5, 4.0, 2.5)
+    SECTION_NS = (3.8, 3.1, 3.8, 4.4, 3.8, 6.2, 3.1, 3.1, 6.3, 3.1)
     MAX_LATENCY = len(SECTION_NS)
 
     def __init__(self, latency=2, *, subtract=False):

@@ -50,7 +50,7 @@ class FloatMul(wiring.Component):
     o_valid: Out(1)
 
     #: Estimated delay (ns, ECP5 speed 6) of each section, in dataflow order.
-    SECTION_NS = (2.5, 4.5, 2.5, 2.5, 5.0, 3.0, 3.5, 3.5, 3.0, 4.0, 2.5)
+    SECTION_NS = (3.1, 5.6, 3.1, 3.1, 6.9, 3.8, 4.4, 4.4, 3.8, 6.3, 3.1)
     MAX_LATENCY = len(SECTION_NS)
 
     def __init__(self, latency=2):
