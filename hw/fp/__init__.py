@@ -1,8 +1,9 @@
 """IEEE-754 binary32 cores (Amaranth) and their numpy reference semantics, side by side.
 
 Every core is fully pipelined (one operand pair per cycle), its latency a constructor parameter, a
-valid bit travelling with the data. Arithmetic cores share one classify step (:mod:`.float32`) and one
-normalise/round/pack back end (:mod:`.rounding`). Policy: round to nearest even, subnormals in and
+valid bit travelling with the data: each core is a chain of short sections, and the latency decides
+which of the cuts between them hold a register (:mod:`.pipeline`). Arithmetic cores share one classify
+step (:mod:`.float32`) and one set of shifters and round/pack pieces (:mod:`.rounding`). Policy: round to nearest even, subnormals in and
 out, overflow to +-inf, every NaN result is the canonical ``0x7FC00000``.
 """
 
