@@ -11,6 +11,7 @@ from pathlib import Path
 
 import pytest
 
+from hw.fp import MAX_LATENCY
 from hw.synth import SynthUnit, synthesize
 from hw.synth.array import check_shape, rollouts_per_cycle
 from hw.synth.cells import resources
@@ -61,8 +62,8 @@ def test_core_synthesis_cache_cli_and_bench(tmp_path, monkeypatch, capsys):
 def test_bad_values_are_named_before_any_work(tmp_path):
     with pytest.raises(ValueError, match="'foo'"):
         synth_core("foo", cache_dir=tmp_path)
-    with pytest.raises(ValueError, match="from 0 to 4, not 9"):
-        synth_core("add", 9, cache_dir=tmp_path)
+    with pytest.raises(ValueError, match=f"from 0 to {MAX_LATENCY['add']}, not 99"):
+        synth_core("add", 99, cache_dir=tmp_path)
     with pytest.raises(ValueError, match="pipelines P must be an integer >= 1, not 0"):
         check_shape(0, 25, 1)
     with pytest.raises(ValueError, match="S=4 must divide the horizon H=25"):
