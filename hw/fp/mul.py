@@ -50,7 +50,7 @@ class FloatMul(wiring.Component):
     o_valid: Out(1)
 
     #: Estimated delay (ns, ECP5 speed 6) of each section, in dataflow order.
-    SECTION_NS = (3.1, 5.6, 3.1, 3.1, 6.9, 3.8, 4.4, 4.4, 3.8, 6.3, 3.1)
+    SECTION_NS = (3.1, 5.6, 3.5, 3.5, 6.9, 3.8, 4.4, 4.4, 3.8, 6.3, 3.1)
     MAX_LATENCY = len(SECTION_NS)
 
     def __init__(self, latency=2):
@@ -73,24 +73,28 @@ class FloatMul(wiring.Component):
         infinite = a.is_inf | b.is_inf
         zero = a.is_zero | b.is_zero | (a_sub & b_sub)
         special_z = Mux(invalid, CANONICAL_NAN, Cat(Mux(infinite, POS_INF_MAG, 0), sign))
+        exp_sum = Signal(EXP_SHAPE, name="exp_sum")       # signed, so the bias subtraction cannot wrap
+        m.d.comb += exp_sum.eq(a.exp + b.exp)
         v = cut(0, valid=self.i_valid, special=invalid | infinite | zero, special_z=special_z, sign=sign,
-                exp_sum=a.exp + b.exp, x=Mux(a_sub, a.sig, b.sig), y=Mux(a_sub, b.sig, a.sig))
+                exp_sum=exp_sum, x=Mux(a_sub, a.sig, b.sig), y=Mux(a_sub, b.sig, a.sig))
         keep = lambda v, *names: {k: v[k] for k in ("valid", "special", "special_z", "sign") + names}
 
-        # 1: x's leading zeros; 2, 3: normalise x. e is the biased exponent of product bit 46.
-        v = cut(1, **keep(v, "exp_sum", "x", "y"), lz=leading_zeros(v["x"]))
-        e = Signal(EXP_SHAPE, name="exp_46")
-        m.d.comb += e.eq(v["exp_sum"] - v["lz"] - (BIAS + 0))
-        v = cut(2, **keep(v, "y"), e=e, x=shift_left(v["x"], v["lz"][3:], 8), lz=v["lz"][:3])
-        # For either position of the top product bit (47: exponent e + 1, 46: e), the right shift
-        # into the subnormal range (1 - exponent, saturated; 0 when normal) and the exponent after it.
-        e = v["e"]
-        plus1 = Signal(EXP_SHAPE, name="exp_47")
-        m.d.comb += plus1.eq(e + 1)
-        under = {top: (1 - exp)[:11] for top, exp in ((46, e), (47, plus1))}
+        # 1: x's leading zeros; 2, 3: normalise x. The exponent of product bit 46 is
+        # e = exp_sum - 127 - lz; for either position of the top product bit (46: exponent e, 47: e + 1)
+        # the core needs the exponent and the right shift into the subnormal range (1 - exponent, when
+        # that is positive). Each is one add of lz to a term of exp_sum formed beside the count.
+        exp_sum = v["exp_sum"]
+        v = cut(1, **keep(v, "x", "y"), lz=leading_zeros(v["x"]),
+                e_46=exp_sum - BIAS, e_47=exp_sum - (BIAS - 1), r_46=(BIAS + 1) - exp_sum, r_47=BIAS - exp_sum)
+        terms = {name: Signal(EXP_SHAPE, name=name) for name in ("e_46", "e_47", "r_46", "r_47")}
+        m.d.comb += [terms[name].eq(v[name] - v["lz"]) for name in ("e_46", "e_47")]
+        m.d.comb += [terms[name].eq(v[name] + v["lz"]) for name in ("r_46", "r_47")]
+        v = cut(2, **keep(v, "y"), **terms, x=shift_left(v["x"], v["lz"][3:], 8), lz=v["lz"][:3])
+        # 3: a positive r (its low 11 bits then hold it whole) is a right shift, saturated at 31; else 0.
+        under = {top: v[f"r_{top}"] > 0 for top in (46, 47)}
         v = cut(3, **keep(v, "y"), x=shift_left(v["x"], v["lz"]),
-                shift_46=Mux(e < 1, saturate(under[46], 5), 0), shift_47=Mux(plus1 < 1, saturate(under[47], 5), 0),
-                exp_46=Mux(e < 1, 1, e), exp_47=Mux(plus1 < 1, 1, plus1))
+                **{f"shift_{top}": Mux(under[top], saturate(v[f"r_{top}"][:11], 5), 0) for top in (46, 47)},
+                **{f"exp_{top}": Mux(under[top], 1, v[f"e_{top}"]) for top in (46, 47)})
         exps = ("shift_46", "shift_47", "exp_46", "exp_47")
 
         # 4: the four partial products; 5, 6: their sum (only bits 18 and up need an adder).
