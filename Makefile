@@ -5,7 +5,7 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 PYTEST_ARGS ?=
 
-.PHONY: test demo verilog synth bench soak iverilog clean
+.PHONY: test demo verilog synth bench soak noise-stats iverilog clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -38,7 +38,9 @@ STAGE_SIZE   ?= 1
 MAX_ROLLOUTS ?= 256
 SHAPE := --pipelines $(PIPELINES) --horizon $(HORIZON) --stage-size $(STAGE_SIZE) --max-rollouts $(MAX_ROLLOUTS)
 
-## verilog: write the RTL into build/verilog/ and lint it with verilator --lint-only -Wall
+## verilog: write the RTL into build/verilog/ and lint each distinct module on its own (verilator
+## --lint-only -Wall, its children as port-only stubs, in bounded time and memory); fails on any
+## warning outside the waivers in sim/lint.vlt
 verilog: $(STAMP)
 	$(BIN)/mppi-accel verilog --out build/verilog $(SHAPE) --lint
 
@@ -52,9 +54,20 @@ synth: $(STAMP)
 bench: $(STAMP)
 	$(BIN)/python bench/array_bench.py
 
-## soak: >= 10 million random pairs per float op on Verilator (not part of make test)
+# Soak size: pairs per op (spread over every latency of its core) and which ops (default all six).
+SOAK_PAIRS ?= 100000000
+SOAK_OPS   ?=
+
+## soak: 10^8 random pairs per float op, every latency, through Verilator's C++ driver (not in make test)
 soak: $(STAMP)
-	$(BIN)/python bench/soak_fp.py
+	$(BIN)/python bench/soak_fp.py --pairs $(SOAK_PAIRS) $(if $(SOAK_OPS),--ops $(SOAK_OPS))
+
+## noise-stats: the on-chip noise generator: statistics of 10^7 draws (numpy golden), 10^6 values
+## RTL vs golden on Verilator, its Yosys area (not in make test)
+noise-stats: $(STAMP)
+	$(BIN)/python bench/noise_stats.py
+	$(BIN)/python bench/noise_stats.py --rtl 1000000
+	$(BIN)/python bench/noise_stats.py --synth
 
 clean:
 	rm -rf build
