@@ -7,6 +7,7 @@ import pytest
 
 from hw.config import ArrayConfig
 from hw.emit import port_stub
+from hw.fp import MAX_LATENCY, OPS
 from hw.rollout import build_array
 from hw.verilog import write_fp_cores
 from host.commands.verilog import lint_and_report
@@ -28,7 +29,7 @@ def rules(warnings):
 
 def test_float_cores_lint_clean(fp_cores):
     report = lint_modules(fp_cores, memory_limit_bytes=STUBBED_MEMORY_BYTES)
-    assert len(report.modules) == len(fp_cores) == 24
+    assert len(report.modules) == len(fp_cores) == sum(MAX_LATENCY[op] + 1 for op in OPS)   # every op, every latency
     assert report.count == 0, report.summary()
 
 
