@@ -7,7 +7,9 @@ The component has ``i_valid``/``o_valid`` and ports of one or more 32-bit words 
 - ``STREAM_SPEC``: npz with ``in_<port>`` (N, k) uint32 per streamed input, ``static_<port>``
   (S, k) uint32 per static input, ``segment`` (N,) int (which static set each vector uses,
   non-decreasing), ``out_ports`` / ``out_words`` (names and word counts of the outputs), and ``latency``,
-  ``settle`` (cycles static inputs need before the first vector of a segment).
+  ``settle`` (cycles static inputs need before the first vector of a segment), optionally ``ii``
+  (cycles between input sets, default 1: a folded datapath takes one set every ``ii`` cycles, on
+  cycles ``k * ii`` after reset).
 - ``STREAM_RESULTS``: npz written with ``<port>`` (N, k) uint32 per output.
 
 Inputs are driven and outputs sampled at the falling clock edge; ``o_valid`` must rise exactly
@@ -42,6 +44,7 @@ def _unpack(values, k):
 async def stream(dut):
     spec = np.load(os.environ["STREAM_SPEC"])
     latency, settle = int(spec["latency"]), int(spec["settle"])
+    ii = int(spec["ii"]) if "ii" in spec.files else 1
     segment = spec["segment"].tolist()
     streams = {name[3:]: _pack(spec[name]) for name in spec.files if name.startswith("in_")}
     statics = {name[7:]: _pack(spec[name]) for name in spec.files if name.startswith("static_")}
@@ -73,6 +76,7 @@ async def stream(dut):
         await edge
         await edge
         dut.rst.value = 0
+        now = 0                            # cycles since reset: input sets enter on multiples of ii
         i = 0
         while i < n:                       # one segment at a time: static inputs change only when drained
             s = segment[i]
@@ -80,21 +84,26 @@ async def stream(dut):
             while end < n and segment[end] == s:
                 end += 1
             apply_static(s)
-            for _ in range(settle):
+            wait = settle + (-(now + settle)) % ii
+            for _ in range(wait):
                 await edge
-            for cycle in range(end - i + latency):
-                if cycle >= latency:
+            now += wait
+            count = end - i
+            for cycle in range((count - 1) * ii + 1 + latency):
+                out_k, out_r = divmod(cycle - latency, ii)
+                if cycle >= latency and out_r == 0:
                     assert o_valid.value == 1, f"o_valid low {cycle} cycles into a segment, latency {latency}"
                     for j, handle in enumerate(out_handles):
                         collected[j].append(int(handle.value))
                 else:
                     assert o_valid.value == 0, f"o_valid high {cycle} cycles into a segment, latency {latency}"
-                if cycle < end - i:
+                if cycle % ii == 0 and cycle // ii < count:
                     for handle, values in in_handles:
-                        handle.value = values[i + cycle]
+                        handle.value = values[i + cycle // ii]
                     i_valid.value = 1
                 else:
                     i_valid.value = 0
                 await edge
+            now += (count - 1) * ii + 1 + latency
             i = end
     np.savez(os.environ["STREAM_RESULTS"], **{port: _unpack(collected[j], k) for j, (port, k) in enumerate(outs)})

@@ -2,12 +2,17 @@
 
 Run on numpy float32 arrays, a model function is the golden model; run under :func:`trace` it yields
 a :class:`Graph`; :class:`Datapath` compiles that graph to a pipelined Amaranth datapath of
-:mod:`hw.fp` cores. See ``docs/dataflow.md`` for the operations and the evaluation-order guarantee.
+:mod:`hw.fp` cores, one per operation; :class:`FoldedDatapath` folds it onto a budget of shared cores
+with a static modulo schedule. See ``docs/dataflow.md`` for the operations and the evaluation-order
+guarantee.
 """
 
 from .graph import Graph, Node, CORE_OPS, LOGIC_OPS
 from .trace import Traced, TraceError, trace, where
 from .compile import Datapath, schedule
+from .modulo import UNIT_KINDS, ModuloSchedule, check_budget, ii_bound, modulo_schedule
+from .fold import FoldedDatapath
 
 __all__ = ["Graph", "Node", "Traced", "TraceError", "trace", "where", "Datapath", "schedule",
-           "CORE_OPS", "LOGIC_OPS"]
+           "CORE_OPS", "LOGIC_OPS", "UNIT_KINDS", "ModuloSchedule", "check_budget", "ii_bound",
+           "modulo_schedule", "FoldedDatapath"]

@@ -1,0 +1,310 @@
+"""Folding compiler: a dataflow graph on a budget of shared float units, with a static schedule.
+
+The same traced graph as :class:`~hw.dataflow.Datapath`, the same operations on the same operands
+(so the same bits), but core operations share a few fully pipelined :mod:`hw.fp` cores, scheduled at
+compile time by :func:`~hw.dataflow.modulo.modulo_schedule`. One input set enters every :attr:`ii`
+cycles; the sets are independent (separate rollouts), so up to :attr:`interleave` of them are in
+flight at once, interleaved in the units' pipelines.
+
+Hardware, per the schedule:
+
+- A phase counter ``0 .. ii-1``, free running from reset. An input set may enter (``i_valid``) only
+  on a cycle where the phase is 0, i.e. ``k * ii`` cycles after reset; its outputs leave together,
+  with ``o_valid``, :attr:`latency` cycles later.
+- Per unit: one core (an ``addsub`` unit is an ``add`` core whose ``b`` sign a constant table flips
+  for ``sub``: IEEE ``a - b`` is ``a + (-b)``, NaNs canonical either way; a ``cmp`` unit holds one
+  core per comparison the graph uses, its result picked by phase). Each operand port has a
+  multiplexer over the values the unit reads, its select a constant table indexed by the phase.
+- Storage for live values: every value (unit result, input word, logic result) that is read after
+  the cycle it appears is captured in a chain of registers enabled once per ``ii`` cycles, on its
+  own phase; entry ``j`` holds the value of the set that produced it ``j + 1`` strides ago, so a
+  read ``d >= 1`` cycles after the value appeared taps entry ``(d - 1) // ii``. A value living
+  ``d_last`` cycles costs ``ceil(d_last / ii)`` words: the registers of modulo variable expansion,
+  with taps fixed at compile time (no rotating addresses). At ``ii = 1`` this is exactly the spatial
+  compiler's delay line. Registers rather than ``amaranth.lib.memory``: every tapped value is read
+  by a fixed set of mux ports on fixed phases, and most chains are 1-3 words long, too short for a
+  memory to save anything over its addressing (see :attr:`storage_bits` for the count).
+- Logic operations are dedicated combinational logic on tapped values, evaluated on the cycle their
+  latest operand appears, and stored like any value.
+
+NaN policy as the spatial compiler's: an output that can carry a NaN other than ``0x7FC00000`` (an
+input passed through, ``-x``, a ``where`` of one) gets a combinational NaN guard; a NaN constant on
+an output becomes the canonical NaN.
+"""
+
+from amaranth.hdl import Cat, Const, Module, Mux, Signal, Value
+from amaranth.lib import data, wiring
+from amaranth.lib.wiring import In, Out
+
+from hw.fp import is_nan_bits, make_core, resolve_latency
+from hw.fp.float32 import CANONICAL_NAN, unpack
+
+from .graph import CORE_OPS, FLOAT_OPS
+from .modulo import UNIT_KINDS, modulo_schedule
+
+__all__ = ["FoldedDatapath"]
+
+
+def _may_carry_noncanonical_nan(graph):
+    """Per node, whether its float32 value can be a NaN other than ``0x7FC00000``.
+
+    The policy of the spatial compiler (``may_carry_noncanonical_nan`` in :mod:`.compile` once the
+    NaN-guard change lands there; this helper then becomes that import).
+    """
+    flags = []
+    for node in graph.nodes:
+        if node.is_bool or node.op in FLOAT_OPS:
+            flags.append(False)
+        elif node.op in ("input", "neg"):
+            flags.append(True)
+        elif node.op == "const":
+            flags.append(bool(is_nan_bits(node.value)) and node.value != CANONICAL_NAN)
+        elif node.op == "where":
+            flags.append(flags[node.args[1]] or flags[node.args[2]])
+        else:
+            raise AssertionError(node.op)
+    return flags
+
+
+class FoldedDatapath(wiring.Component):
+    """A traced graph folded onto a budget of shared units (see the module docstring).
+
+    Parameters
+    ----------
+    graph : :class:`~hw.dataflow.graph.Graph`
+    budget : mapping unit kind (``addsub``, ``mul``, ``cmp``) -> number of units; checked by
+        :func:`~hw.dataflow.modulo.check_budget` (``ValueError`` naming a bad kind or count).
+    latencies : dict, optional
+        Core latency per op (``hw.fp`` defaults for the rest); ops sharing a unit need one latency.
+    core_factory : callable ``(op, latency) -> component``, optional (default :func:`hw.fp.make_core`).
+
+    Attributes
+    ----------
+    Ports as :class:`~hw.dataflow.Datapath`: one ``In(ArrayLayout(32, n))`` per input group, one
+    ``Out(...)`` per output group, ``i_valid`` / ``o_valid``.
+    ii : int, cycles between input sets.   ii_bound : int, the resource bound it is compared with.
+    latency : int, cycles from an input set to its outputs.
+    interleave : int, input sets in flight at once, ``ceil(latency / ii)``.
+    mux_bits : int, data inputs of the operand multiplexers (bits, summed over ports with > 1 source).
+    select_bits : int, bits of the constant select/op tables (``ii`` rows).
+    storage_bits : int, register bits holding live values (the valid line not included).
+    schedule : :class:`~hw.dataflow.modulo.ModuloSchedule`.
+    static_settle_cycles : 0; static inputs must stay constant while any set is in flight.
+    """
+
+    def __init__(self, graph, budget, latencies=None, core_factory=None):
+        self.graph = graph
+        latencies = dict(latencies or {})
+        self.latencies = {op: resolve_latency(op, latencies.pop(op, None)) for op in CORE_OPS}
+        if latencies:
+            raise ValueError(f"Unknown operations in latencies: {sorted(latencies)!r}")
+        self._core_factory = core_factory or make_core
+        self.schedule = s = modulo_schedule(graph, budget, self.latencies)
+        self.ii, self.ii_bound, self.latency, self.interleave = s.ii, s.ii_bound, s.latency, s.interleave
+        self.static_settle_cycles = 0
+        self._reads = self._plan_reads()
+        self._depth = self._plan_storage()
+        self._ports = self._plan_ports()
+        width = lambda i: 1 if graph.nodes[i].is_bool else 32
+        self.storage_bits = sum(d * width(i) for i, d in self._depth.items())
+        self.mux_bits = sum(32 * len(srcs) for srcs, _ in self._ports.values() if len(srcs) > 1)
+        sel = lambda n: max(n - 1, 0).bit_length()
+        self.select_bits = s.ii * (sum(sel(len(srcs)) for srcs, _ in self._ports.values())
+                                   + sum(units for kind, units in s.budget.items() if kind == "addsub")
+                                   + sum(sel(len(self._cmp_ops())) for _ in range(s.budget["cmp"])))
+        noncanonical = _may_carry_noncanonical_nan(graph)
+        self.nan_guarded_outputs = tuple((g, k) for g, idx in graph.outputs.items() for k, i in enumerate(idx)
+                                         if noncanonical[i] and graph.nodes[i].op != "const")
+        members = {g: In(data.ArrayLayout(32, len(idx))) for g, idx in graph.inputs.items()}
+        members["i_valid"] = In(1)
+        members.update({g: Out(data.ArrayLayout(32, len(idx))) for g, idx in graph.outputs.items()})
+        members["o_valid"] = Out(1)
+        super().__init__(members)
+
+    # -- planning (pure Python) ------------------------------------------------------------------
+
+    def _plan_reads(self):
+        """(producer, cycle) of every operand read (core ops at issue, logic when evaluated) and output."""
+        s, reads = self.schedule, []
+        for node in self.graph.nodes:
+            at = s.issue[node.index] if node.op in CORE_OPS else s.ready[node.index]
+            if node.op not in ("input", "const") and at is not None:
+                reads += [(a, at) for a in node.args]
+        reads += [(i, self.latency) for idx in self.graph.outputs.values() for i in idx]
+        return reads
+
+    def _plan_storage(self):
+        """producer -> chain length: ``ceil(d_last / ii)`` for a value last read ``d_last`` cycles late."""
+        depth = {}
+        for producer, cycle in self._reads:
+            r = self.schedule.ready[producer]
+            if r is not None and cycle > r:
+                depth[producer] = max(depth.get(producer, 0), -(-(cycle - r) // self.ii))
+        return depth
+
+    def _source(self, producer, cycle):
+        """Key of where ``producer``'s value is at ``cycle``: ``(node, -1)`` live, ``(node, j)`` chain entry j."""
+        r = self.schedule.ready[producer]
+        return (producer, -1) if r is None or cycle == r else (producer, (cycle - r - 1) // self.ii)
+
+    def _plan_ports(self):
+        """(kind, unit, operand) -> (source keys, source index per phase or ``None`` when idle)."""
+        s, ports = self.schedule, {}
+        for kind, units in s.budget.items():
+            for u in range(units):
+                for k in range(2):
+                    ports[kind, u, k] = ([], [None] * s.ii)
+        for node in self.graph.nodes:
+            if s.unit[node.index] is None:
+                continue
+            kind, u = s.unit[node.index]
+            t = s.issue[node.index]
+            for k, a in enumerate(node.args):
+                srcs, table = ports[kind, u, k]
+                key = self._source(a, t)
+                if key not in srcs:
+                    srcs.append(key)
+                table[t % s.ii] = srcs.index(key)
+        return ports
+
+    def _cmp_ops(self):
+        return [op for op in UNIT_KINDS["cmp"] if op in self.graph.op_counts()]
+
+    def report(self):
+        """Fold figures: a dict, printable as is."""
+        return {"ops": self.graph.op_counts(), "budget": dict(self.schedule.budget), "ii": self.ii,
+                "ii_bound": self.ii_bound, "latency_cycles": self.latency, "interleave": self.interleave,
+                "mux_bits": self.mux_bits, "select_bits": self.select_bits, "storage_bits": self.storage_bits,
+                "core_latencies": dict(self.latencies), "nan_guarded_outputs": len(self.nan_guarded_outputs)}
+
+    # -- hardware --------------------------------------------------------------------------------
+
+    def elaborate(self, platform):
+        m = Module()
+        s, nodes, ii = self.schedule, self.graph.nodes, self.ii
+        phase = Signal(range(ii), name="phase")
+        if ii > 1:
+            m.d.sync += phase.eq(Mux(phase == ii - 1, 0, phase + 1))
+        live = [None] * len(nodes)            # per node, the signal carrying it on its ready cycle
+        chains = {}
+
+        def read(producer, cycle):
+            node, j = self._source(producer, cycle)
+            return live[node] if j < 0 else chains[node][j]
+
+        def table(name, width, rows):
+            """A constant table indexed by the phase (``None`` rows: don't care, 0)."""
+            sig = Signal(width, name=name)
+            with m.Switch(phase):
+                for p, row in enumerate(rows):
+                    if row:
+                        with m.Case(p):
+                            m.d.comb += sig.eq(row)
+            return sig
+
+        def store(i):
+            """Capture node ``i`` once per ``ii`` cycles, on its ready phase, into its chain."""
+            if i not in self._depth:
+                return
+            width = len(live[i])
+            regs = [Signal(width, name=f"n{i}_s{j}", reset_less=True) for j in range(self._depth[i])]
+            with m.If(phase == s.ready[i] % ii):
+                m.d.sync += [dst.eq(src) for dst, src in zip(regs, [live[i]] + regs[:-1])]
+            chains[i] = regs
+
+        units = {}
+        for (kind, u, k), (srcs, rows) in self._ports.items():
+            operand = Signal(32, name=f"{kind}{u}_{'ab'[k]}")
+            units.setdefault((kind, u), []).append(operand)
+        for group, indices in self.graph.inputs.items():
+            port = getattr(self, group)
+            for k, i in enumerate(indices):
+                live[i] = Value.cast(port[k])
+        cmp_ops = self._cmp_ops()
+        results = {}
+        for (kind, u), (a, b) in units.items():
+            if not any(unit == (kind, u) for unit in s.unit):
+                continue                      # a unit the schedule never uses is not built
+            if kind == "addsub":
+                flip = table(f"addsub{u}_sub", 1, self._phase_rows(kind, u, lambda op: op == "sub"))
+                core = self._core_factory("add", s.unit_latency[kind])
+                m.submodules[f"addsub{u}"] = core
+                m.d.comb += [core.a.eq(a), core.b.eq(Cat(b[:31], b[31] ^ flip)), core.i_valid.eq(1)]
+                results[kind, u] = core.z
+            elif kind == "mul":
+                core = self._core_factory("mul", s.unit_latency[kind])
+                m.submodules[f"mul{u}"] = core
+                m.d.comb += [core.a.eq(a), core.b.eq(b), core.i_valid.eq(1)]
+                results[kind, u] = core.z
+            else:
+                outs = []
+                for op in cmp_ops:
+                    core = self._core_factory(op, s.unit_latency[kind])
+                    m.submodules[f"cmp{u}_{op}"] = core
+                    m.d.comb += [core.a.eq(a), core.b.eq(b), core.i_valid.eq(1)]
+                    outs.append(core.z)
+                if len(outs) == 1:
+                    results[kind, u] = outs[0]
+                else:                         # the op issued latency cycles ago, by the phase now
+                    lat = s.unit_latency[kind]
+                    rows = [None] * ii
+                    for i in range(len(nodes)):
+                        if s.unit[i] == (kind, u):
+                            rows[(s.issue[i] + lat) % ii] = cmp_ops.index(nodes[i].op)
+                    sel = table(f"cmp{u}_op", max(len(outs) - 1, 1).bit_length(), rows)
+                    z = Signal(name=f"cmp{u}_z")
+                    with m.Switch(sel):
+                        for j, out in enumerate(outs):
+                            with m.Case(j):
+                                m.d.comb += z.eq(out)
+                    results[kind, u] = z
+        for node in nodes:                    # values, in topological order, and their storage
+            i = node.index
+            if node.op == "const":
+                live[i] = Const(node.value, 32)
+            elif node.op in CORE_OPS:
+                live[i] = results[s.unit[i]]
+            elif node.op != "input":
+                args = [read(a, s.ready[i]) if s.ready[i] is not None else live[a] for a in node.args]
+                value = {"neg": lambda: Cat(args[0][:31], ~args[0][31]), "and": lambda: args[0] & args[1],
+                         "or": lambda: args[0] | args[1], "not": lambda: ~args[0],
+                         "where": lambda: Mux(args[0], args[1], args[2])}[node.op]()
+                live[i] = Signal(1 if node.is_bool else 32, name=f"n{i}_{node.op}")
+                m.d.comb += live[i].eq(value)
+            store(i)
+        for (kind, u, k), (srcs, rows) in self._ports.items():   # operand multiplexers
+            operand = units[kind, u][k]
+            values = [live[n] if j < 0 else chains[n][j] for n, j in srcs]
+            if len(values) == 1:
+                m.d.comb += operand.eq(values[0])
+            elif values:
+                sel = table(f"{kind}{u}_{'ab'[k]}_sel", (len(values) - 1).bit_length(), rows)
+                with m.Switch(sel):
+                    for j, v in enumerate(values):
+                        with m.Case(j):
+                            m.d.comb += operand.eq(v)
+        guarded = set(self.nan_guarded_outputs)
+        for group, indices in self.graph.outputs.items():
+            port = getattr(self, group)
+            for k, i in enumerate(indices):
+                out = read(i, self.latency)
+                if nodes[i].op == "const" and bool(is_nan_bits(nodes[i].value)):
+                    out = Const(CANONICAL_NAN, 32)
+                elif (group, k) in guarded:
+                    out = Mux(unpack(out).is_nan, CANONICAL_NAN, out)
+                m.d.comb += port[k].eq(out)
+        valid = self.i_valid
+        for stage in range(self.latency):
+            reg = Signal(name=f"valid_d{stage + 1}")
+            m.d.sync += reg.eq(valid)
+            valid = reg
+        m.d.comb += self.o_valid.eq(valid)
+        return m
+
+    def _phase_rows(self, kind, u, predicate):
+        """Per phase, ``predicate(op)`` of the op unit ``(kind, u)`` issues then (``None`` when idle)."""
+        rows = [None] * self.ii
+        for node in self.graph.nodes:
+            if self.schedule.unit[node.index] == (kind, u):
+                rows[self.schedule.issue[node.index] % self.ii] = int(predicate(node.op))
+        return rows

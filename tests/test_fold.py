@@ -1,0 +1,137 @@
+"""The folding compiler: modulo schedule, bad budgets, and folded datapaths bit-exact against the golden model."""
+
+import numpy as np
+import pytest
+from amaranth.sim import Simulator
+
+from hw.dataflow import FoldedDatapath, check_budget, ii_bound, modulo_schedule, trace, where
+from hw.dataflow.modulo import KIND_OF
+from hw.fp import DEFAULT_LATENCY, assert_no_flush_to_zero
+from hw.kernel import DoubleIntegrator, Quadrotor, rollout_stage_fn, terminal_stage_fn, trace_stages
+from hw.kernel.golden import eval_stage
+
+from stage_vectors import stage_vectors
+
+assert_no_flush_to_zero()
+
+MODELS = {"quadrotor": Quadrotor(), "double_integrator": DoubleIntegrator()}
+BUDGETS = [(1, 1, 1), (2, 2, 1), (4, 4, 1), (8, 8, 2), (16, 16, 2)]
+
+
+def budget(t):
+    return dict(zip(("addsub", "mul", "cmp"), t))
+
+
+def stage(model_name, name):
+    model = MODELS[model_name]
+    graph = trace_stages(model)[0 if name == "rollout" else 1]
+    return model, graph, rollout_stage_fn(model) if name == "rollout" else terminal_stage_fn(model)
+
+
+# -- schedule --------------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("units", BUDGETS)
+@pytest.mark.parametrize("name", ["rollout", "terminal"])
+@pytest.mark.parametrize("model_name", list(MODELS))
+def test_schedule_reaches_bound_and_is_legal(model_name, name, units):
+    """II equals the resource bound; no unit issues twice on a phase; every operand is ready in time."""
+    _, graph, _ = stage(model_name, name)
+    s = modulo_schedule(graph, budget(units), DEFAULT_LATENCY)
+    counts = {}
+    for node in graph.nodes:
+        if node.op in KIND_OF:
+            counts[KIND_OF[node.op]] = counts.get(KIND_OF[node.op], 0) + 1
+    assert s.ii == max(-(-n // budget(units)[k]) for k, n in counts.items()) == ii_bound(graph, budget(units))
+    slots = [(s.unit[i], s.issue[i] % s.ii) for i in range(len(graph.nodes)) if s.unit[i] is not None]
+    assert len(slots) == len(set(slots)) == sum(counts.values())
+    for node in graph.nodes:
+        at = s.issue[node.index] if node.op in KIND_OF else s.ready[node.index]
+        for a in node.args:
+            assert s.ready[a] is None or at is None or s.ready[a] <= at
+        if node.op in KIND_OF:
+            assert s.ready[node.index] == s.issue[node.index] + DEFAULT_LATENCY[node.op]
+    assert s.interleave == -(-s.latency // s.ii)
+
+
+# -- bad budgets -----------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("bad, message", [
+    ({"addsub": 1, "mul": 0, "cmp": 1}, "0 'mul' units but the graph has 73"),
+    ({"addsub": 1, "mul": 1}, "0 'cmp' units but the graph has 6"),
+    ({"addsub": -1, "mul": 1, "cmp": 1}, "'addsub' must be a non-negative integer, not -1"),
+    ({"addsub": 1.5, "mul": 1, "cmp": 1}, "'addsub' must be a non-negative integer, not 1.5"),
+    ({"addsub": 1, "mul": True, "cmp": 1}, "'mul' must be a non-negative integer, not True"),
+    ({"addsub": 1, "mul": 1, "cmp": 1, "div": 1}, "Unknown unit kind 'div'"),
+    ({"add": 1, "mul": 1, "cmp": 1}, "Unknown unit kind 'add'"),
+    ((1, 1, 1), "must map unit kinds"),
+])
+def test_bad_budget_is_named(bad, message):
+    graph = trace_stages(MODELS["quadrotor"])[0]
+    with pytest.raises(ValueError, match=message):
+        FoldedDatapath(graph, bad)
+
+
+def test_budget_without_graph_allows_unused_kinds():
+    assert check_budget({"mul": 2}) == {"addsub": 0, "mul": 2, "cmp": 0}
+    graph = trace_stages(MODELS["double_integrator"])[0]        # no comparisons: cmp may be 0
+    assert FoldedDatapath(graph, {"addsub": 1, "mul": 1}).ii == 22
+
+
+def test_shared_unit_needs_one_latency():
+    graph = trace_stages(MODELS["double_integrator"])[0]
+    with pytest.raises(ValueError, match="sharing a 'addsub' unit need one latency"):
+        FoldedDatapath(graph, budget((1, 1, 1)), latencies={"sub": 3})
+
+
+# -- amaranth.sim: a tiny graph with every kind of operation ------------------------------------------
+
+def _tiny(x, p):
+    a = x[0] * x[1] - p[0]
+    b = x[2] + a * x[0]
+    hit = (a < b) & ~(x[0] == p[0]) | (x[1] <= a)
+    return {"y": [where(hit, a, b) * b, -x[2], x[1]], "z": [b - a]}
+
+
+def _simulate(dp, streamed, static):
+    """Outputs of ``dp`` under amaranth.sim, one input set every ``dp.ii`` cycles: group -> (N, k) uint32."""
+    n = len(next(iter(streamed.values())))
+    out = {g: [] for g in dp.graph.outputs}
+
+    async def bench(ctx):
+        for g, v in static.items():
+            ctx.set(getattr(dp, g), [int(w) for w in v])
+        fed = 0
+        for cycle in range(n * dp.ii + dp.latency + 1):
+            if cycle % dp.ii == 0 and fed < n:
+                for g, v in streamed.items():
+                    ctx.set(getattr(dp, g), [int(w) for w in v[fed]])
+                ctx.set(dp.i_valid, 1)
+                fed += 1
+            else:
+                ctx.set(dp.i_valid, 0)
+            if ctx.get(dp.o_valid):
+                for g in out:
+                    out[g].append(list(ctx.get(getattr(dp, g))))
+            await ctx.tick()
+
+    sim = Simulator(dp)
+    sim.add_clock(1e-6)
+    sim.add_testbench(bench)
+    sim.run()
+    return {g: np.array(v, dtype=np.uint32) for g, v in out.items()}
+
+
+@pytest.mark.parametrize("units", [(1, 1, 1), (2, 1, 1), (3, 2, 2)])
+def test_tiny_graph_amaranth_sim(units):
+    graph = trace(_tiny, {"x": 3, "p": 1}, static=("p",))
+    dp = FoldedDatapath(graph, budget(units), latencies={"add": 3, "sub": 3, "lt": 2, "le": 2, "eq": 2})
+    rng = np.random.default_rng(list(units))
+    x = rng.normal(0, 2, size=(40, 3)).astype(np.float32).view(np.uint32)
+    x[::7, 1] = 0x7FA00001                                            # a signalling NaN passed through
+    p = np.array([0.5], dtype=np.float32).view(np.uint32)
+    rtl = _simulate(dp, {"x": x}, {"p": p})
+    golden = eval_stage(_tiny, x=x, p=p)
+    assert dp.nan_guarded_outputs == (("y", 1), ("y", 2))
+    for g, bits in golden.items():
+        assert rtl[g].shape == bits.shape
+        np.testing.assert_array_equal(rtl[g], bits)
