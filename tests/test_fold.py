@@ -135,3 +135,50 @@ def test_tiny_graph_amaranth_sim(units):
     for g, bits in golden.items():
         assert rtl[g].shape == bits.shape
         np.testing.assert_array_equal(rtl[g], bits)
+
+
+# -- Verilator / Icarus: folded stages against the golden model, all 32 bits ---------------------------
+
+#: (model, simulator, budget) -> vectors per stage: what the suite runs (each Verilator build of a
+#: folded quadrotor stage costs about a minute). ``bench/fold_bit_exact.py`` runs the issue's full counts.
+CASES = {("double_integrator", "verilator", (1, 1, 1)): 2_000,
+         ("double_integrator", "verilator", (2, 2, 1)): 2_000,
+         ("double_integrator", "verilator", (4, 4, 1)): 2_000,
+         ("double_integrator", "icarus", (1, 1, 1)): 300,
+         ("quadrotor", "verilator", (4, 4, 1)): 2_000}
+
+
+def folded_stage_mismatches(model_name, name, simulator, units, n, seed=11):
+    """Run ``n`` stage vectors through the folded stage; returns (mismatching rows, inf/NaN outputs)."""
+    from sim.datapath import run_datapath
+    model, graph, fn = stage(model_name, name)
+    rng = np.random.default_rng([seed, n, len(name), *units])
+    streamed, static, segment = stage_vectors(model, n, max(1, n // 100), rng, with_u=(name == "rollout"))
+    tag = "_".join(map(str, units))
+    rtl = run_datapath(graph, f"{model_name}_{name}_fold_{tag}", streamed, static, segment, simulator,
+                       budget=budget(units))
+    mismatches, specials = 0, 0
+    for s in np.unique(segment):
+        rows = segment == s
+        golden = eval_stage(fn, **{g: v[rows] for g, v in streamed.items()}, p=static["p"][s])
+        for group, bits in golden.items():
+            bad = np.nonzero(np.any(bits != rtl[group][rows], axis=1))[0]
+            mismatches += len(bad)
+            specials += int(np.sum((bits & 0x7F800000) == 0x7F800000))
+            if len(bad):
+                i = bad[0]
+                print(f"{group} row {i}: rtl {[hex(v) for v in rtl[group][rows][i]]} "
+                      f"golden {[hex(v) for v in bits[i]]}")
+    return mismatches, specials
+
+
+@pytest.mark.parametrize("name", ["rollout", "terminal"])
+@pytest.mark.parametrize("model_name, simulator, units", list(CASES))
+def test_folded_stage_bit_exact(model_name, simulator, units, name, record_property):
+    n = CASES[model_name, simulator, units]
+    mismatches, specials = folded_stage_mismatches(model_name, name, simulator, units, n)
+    print(f"{model_name} {name} folded {units} on {simulator}: {n} vectors, {specials} inf/NaN outputs, "
+          f"{mismatches} mismatching rows")
+    assert mismatches == 0
+    assert specials > 0                              # the special cases really reached the outputs
+    record_property("vectors", (f"{simulator} folded {model_name} {name}", n))

@@ -10,9 +10,9 @@ guarantee.
 from .graph import Graph, Node, CORE_OPS, LOGIC_OPS
 from .trace import Traced, TraceError, trace, where
 from .compile import Datapath, schedule
-from .modulo import UNIT_KINDS, ModuloSchedule, check_budget, ii_bound, modulo_schedule
+from .modulo import UNIT_KINDS, ModuloSchedule, check_budget, ii_bound, modulo_schedule, parse_budget
 from .fold import FoldedDatapath
 
 __all__ = ["Graph", "Node", "Traced", "TraceError", "trace", "where", "Datapath", "schedule",
-           "CORE_OPS", "LOGIC_OPS", "UNIT_KINDS", "ModuloSchedule", "check_budget", "ii_bound",
+           "CORE_OPS", "LOGIC_OPS", "UNIT_KINDS", "ModuloSchedule", "check_budget", "parse_budget", "ii_bound",
            "modulo_schedule", "FoldedDatapath"]

@@ -18,7 +18,7 @@ from math import ceil
 
 from .graph import CORE_OPS
 
-__all__ = ["UNIT_KINDS", "KIND_OF", "kind_counts", "check_budget", "ii_bound", "ModuloSchedule", "modulo_schedule"]
+__all__ = ["UNIT_KINDS", "KIND_OF", "kind_counts", "check_budget", "parse_budget", "ii_bound", "ModuloSchedule", "modulo_schedule"]
 
 #: Unit kinds of a folding budget and the core operations each executes.
 UNIT_KINDS = {"addsub": ("add", "sub"), "mul": ("mul",), "cmp": ("lt", "le", "eq")}
@@ -59,6 +59,24 @@ def check_budget(budget, graph=None):
                 raise ValueError(f"Folding budget has 0 {kind!r} units but the graph has {ops} "
                                  f"{'/'.join(UNIT_KINDS[kind])} operations")
     return checked
+
+
+def parse_budget(text):
+    """``"addsub=4,mul=4,cmp=1"`` -> ``{"addsub": 4, "mul": 4, "cmp": 1}`` (checked by :func:`check_budget`)."""
+    budget = {}
+    for item in str(text).split(","):
+        kind, sep, count = item.partition("=")
+        kind, count = kind.strip(), count.strip()
+        if not sep or not kind:
+            raise ValueError(f"Folding budget entry {item!r} in {text!r} is not KIND=UNITS "
+                             f"(e.g. addsub=4,mul=4,cmp=1)")
+        if kind in budget:
+            raise ValueError(f"Unit kind {kind!r} given twice in folding budget {text!r}")
+        try:
+            budget[kind] = int(count)
+        except ValueError:
+            raise ValueError(f"Units of kind {kind!r} must be a non-negative integer, not {count!r}") from None
+    return check_budget(budget)
 
 
 def ii_bound(graph, budget):
