@@ -7,7 +7,7 @@ from dataclasses import asdict, dataclass
 from hw.kernel import MODELS, get_model
 from hw.kernel.quadrotor import QuadrotorParams
 
-__all__ = ["ArrayConfig", "DEFAULT_VEHICLE", "vehicle_hash"]
+__all__ = ["ArrayConfig", "DEFAULT_VEHICLE", "Fold", "vehicle_hash"]
 
 #: The vehicle of a configuration that names none (the AscTec Hummingbird, see :class:`QuadrotorParams`).
 DEFAULT_VEHICLE = QuadrotorParams()
@@ -105,3 +105,58 @@ class ArrayConfig:
         """The kernel this array computes: the model, built for this configuration's vehicle."""
         takes_vehicle = MODELS[self.model].vehicle_type is not None
         return get_model(self.model, self.vehicle if takes_vehicle else None)
+
+
+@dataclass(frozen=True)
+class Fold:
+    """A folding budget: shared float units per kind for :class:`hw.dataflow.FoldedDatapath`.
+
+    Parameters
+    ----------
+    addsub : units doing ``add`` and ``sub``.   mul : units doing ``mul``.
+    cmp : units doing ``lt``, ``le``, ``eq``.   Each a non-negative integer.
+
+    Raises
+    ------
+    ValueError
+        A count is negative or not an integer (here); a kind a stage uses has 0 units
+        (:meth:`check_model`); an unknown kind or a malformed entry (:meth:`parse`).
+    """
+
+    addsub: int = 1
+    mul: int = 1
+    cmp: int = 1
+
+    def __post_init__(self):
+        from hw.dataflow import check_budget
+        check_budget(self.budget)
+
+    @property
+    def budget(self):
+        """kind -> units, as :class:`~hw.dataflow.FoldedDatapath` takes it."""
+        return {"addsub": self.addsub, "mul": self.mul, "cmp": self.cmp}
+
+    @classmethod
+    def parse(cls, text):
+        """``Fold.parse("addsub=4,mul=4,cmp=1")``; kinds left out get 0 units."""
+        from hw.dataflow import parse_budget
+        return cls(**parse_budget(text))
+
+    def check_model(self, model_name):
+        """``self`` if both stage graphs of the model can be folded on it, else ``ValueError`` naming the kind."""
+        from hw.dataflow import check_budget
+        from hw.kernel import get_model, trace_stages
+        for stage, graph in zip(("rollout", "terminal"), trace_stages(get_model(model_name))):
+            try:
+                check_budget(self.budget, graph)
+            except ValueError as error:
+                raise ValueError(f"{self} cannot fold the {model_name} {stage} stage: {error}") from None
+        return self
+
+    @property
+    def tag(self):
+        """Short deterministic name, e.g. ``f4_4_1``."""
+        return f"f{self.addsub}_{self.mul}_{self.cmp}"
+
+    def __str__(self):
+        return ",".join(f"{kind}={units}" for kind, units in self.budget.items())

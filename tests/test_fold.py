@@ -77,6 +77,23 @@ def test_budget_without_graph_allows_unused_kinds():
     assert FoldedDatapath(graph, {"addsub": 1, "mul": 1}).ii == 22
 
 
+def test_config_fold():
+    from hw.config import Fold
+    fold = Fold.parse("addsub=4, mul=4, cmp=1").check_model("quadrotor")
+    assert fold == Fold(4, 4, 1) and fold.tag == "f4_4_1" and str(fold) == "addsub=4,mul=4,cmp=1"
+    assert Fold.parse("addsub=2,mul=3").check_model("double_integrator").budget == {"addsub": 2, "mul": 3, "cmp": 0}
+    with pytest.raises(ValueError, match="quadrotor rollout stage: .*0 'cmp' units"):
+        Fold(cmp=0).check_model("quadrotor")
+    with pytest.raises(ValueError, match="'mul' must be a non-negative integer, not -2"):
+        Fold(mul=-2)
+    with pytest.raises(ValueError, match="'cmp' must be a non-negative integer, not 1.0"):
+        Fold(cmp=1.0)
+    for text, message in [("addsub=4,div=1", "Unknown unit kind 'div'"), ("mul=two", "not 'two'"),
+                          ("addsub=1,addsub=2", "'addsub' given twice"), ("mul:4", "not KIND=UNITS")]:
+        with pytest.raises(ValueError, match=message):
+            Fold.parse(text)
+
+
 def test_shared_unit_needs_one_latency():
     graph = trace_stages(MODELS["double_integrator"])[0]
     with pytest.raises(ValueError, match="sharing a 'addsub' unit need one latency"):
@@ -132,6 +149,7 @@ def test_tiny_graph_amaranth_sim(units):
     rtl = _simulate(dp, {"x": x}, {"p": p})
     golden = eval_stage(_tiny, x=x, p=p)
     assert dp.nan_guarded_outputs == (("y", 1), ("y", 2))
+    assert dp.interleave > 1                                          # sets really overlap in flight
     for g, bits in golden.items():
         assert rtl[g].shape == bits.shape
         np.testing.assert_array_equal(rtl[g], bits)
