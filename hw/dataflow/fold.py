@@ -87,6 +87,7 @@ class FoldedDatapath(wiring.Component):
     interleave : int, input sets in flight at once, ``ceil(latency / ii)``.
     mux_bits : int, data inputs of the operand multiplexers (bits, summed over ports with > 1 source).
     select_bits : int, bits of the constant select/op tables (``ii`` rows).
+    units_used : dict kind -> units the schedule uses (a unit it never uses is not built).
     storage_bits : int, register bits holding live values (the valid line not included).
     schedule : :class:`~hw.dataflow.modulo.ModuloSchedule`.
     static_settle_cycles : 0; static inputs must stay constant while any set is in flight.
@@ -109,9 +110,11 @@ class FoldedDatapath(wiring.Component):
         self.storage_bits = sum(d * width(i) for i, d in self._depth.items())
         self.mux_bits = sum(32 * len(srcs) for srcs, _ in self._ports.values() if len(srcs) > 1)
         sel = lambda n: max(n - 1, 0).bit_length()
+        used = set(u for u in s.unit if u is not None)
+        self.units_used = {kind: sum(1 for k, _ in used if k == kind) for kind in UNIT_KINDS}
         self.select_bits = s.ii * (sum(sel(len(srcs)) for srcs, _ in self._ports.values())
-                                   + sum(units for kind, units in s.budget.items() if kind == "addsub")
-                                   + sum(sel(len(self._cmp_ops())) for _ in range(s.budget["cmp"])))
+                                   + self.units_used["addsub"]                   # the sub flag
+                                   + self.units_used["cmp"] * sel(len(self._cmp_ops())))
         noncanonical = _may_carry_noncanonical_nan(graph)
         self.nan_guarded_outputs = tuple((g, k) for g, idx in graph.outputs.items() for k, i in enumerate(idx)
                                          if noncanonical[i] and graph.nodes[i].op != "const")
@@ -174,7 +177,7 @@ class FoldedDatapath(wiring.Component):
         """Fold figures: a dict, printable as is."""
         return {"ops": self.graph.op_counts(), "budget": dict(self.schedule.budget), "ii": self.ii,
                 "ii_bound": self.ii_bound, "latency_cycles": self.latency, "interleave": self.interleave,
-                "mux_bits": self.mux_bits, "select_bits": self.select_bits, "storage_bits": self.storage_bits,
+                "units_used": dict(self.units_used), "mux_bits": self.mux_bits, "select_bits": self.select_bits, "storage_bits": self.storage_bits,
                 "core_latencies": dict(self.latencies), "nan_guarded_outputs": len(self.nan_guarded_outputs)}
 
     # -- hardware --------------------------------------------------------------------------------
@@ -212,6 +215,7 @@ class FoldedDatapath(wiring.Component):
                 m.d.sync += [dst.eq(src) for dst, src in zip(regs, [live[i]] + regs[:-1])]
             chains[i] = regs
 
+        used = set(unit for unit in s.unit if unit is not None)
         units = {}
         for (kind, u, k), (srcs, rows) in self._ports.items():
             operand = Signal(32, name=f"{kind}{u}_{'ab'[k]}")
@@ -223,7 +227,7 @@ class FoldedDatapath(wiring.Component):
         cmp_ops = self._cmp_ops()
         results = {}
         for (kind, u), (a, b) in units.items():
-            if not any(unit == (kind, u) for unit in s.unit):
+            if (kind, u) not in used:
                 continue                      # a unit the schedule never uses is not built
             if kind == "addsub":
                 flip = table(f"addsub{u}_sub", 1, self._phase_rows(kind, u, lambda op: op == "sub"))
