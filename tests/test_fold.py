@@ -200,3 +200,12 @@ def test_folded_stage_bit_exact(model_name, simulator, units, name, record_prope
     assert mismatches == 0
     assert specials > 0                              # the special cases really reached the outputs
     record_property("vectors", (f"{simulator} folded {model_name} {name}", n))
+
+
+def test_report_stage_fold(capsys):
+    from host.cli import main
+    assert main(["report-stage", "--model", "double_integrator", "--fold", "addsub=1,mul=1"]) == 0
+    text = capsys.readouterr().out
+    assert "rollout stage folded onto addsub 1, mul 1, cmp 0 units" in text and "II 22 cycles (bound 22)" in text
+    assert main(["report-stage", "--fold", "addsub=1,mul=1"]) != 0            # the quadrotor compares
+    assert "0 'cmp' units but the graph has 6" in capsys.readouterr().err
