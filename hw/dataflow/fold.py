@@ -23,7 +23,9 @@ Hardware, per the schedule:
   with taps fixed at compile time (no rotating addresses). At ``ii = 1`` this is exactly the spatial
   compiler's delay line. Registers rather than ``amaranth.lib.memory``: every tapped value is read
   by a fixed set of mux ports on fixed phases, and most chains are 1-3 words long, too short for a
-  memory to save anything over its addressing (see :attr:`storage_bits` for the count).
+  memory to save anything over its addressing (see :attr:`storage_bits` for the count). The
+  quadrotor rollout stage at budget (1, 1, 1) needs 4,677 bits this way, 52,101 with one delay line
+  per unit output (each as long as the unit's longest-lived value).
 - Logic operations are dedicated combinational logic on tapped values, evaluated on the cycle their
   latest operand appears, and stored like any value.
 
