@@ -29,9 +29,9 @@ Hardware, per the schedule:
 - Logic operations are dedicated combinational logic on tapped values, evaluated on the cycle their
   latest operand appears, and stored like any value.
 
-NaN policy as the spatial compiler's: an output that can carry a NaN other than ``0x7FC00000`` (an
-input passed through, ``-x``, a ``where`` of one) gets a combinational NaN guard; a NaN constant on
-an output becomes the canonical NaN.
+NaN policy as the spatial compiler's (:func:`~hw.dataflow.compile.may_carry_noncanonical_nan`): an
+output that can carry a NaN other than ``0x7FC00000`` (an input passed through, ``-x``, a ``where``
+of one) gets a combinational NaN guard; a NaN constant on an output becomes the canonical NaN.
 """
 
 from amaranth.hdl import Cat, Const, Module, Mux, Signal, Value
@@ -41,31 +41,11 @@ from amaranth.lib.wiring import In, Out
 from hw.fp import is_nan_bits, make_core, resolve_latency
 from hw.fp.float32 import CANONICAL_NAN, unpack
 
-from .graph import CORE_OPS, FLOAT_OPS
+from .compile import may_carry_noncanonical_nan
+from .graph import CORE_OPS
 from .modulo import UNIT_KINDS, modulo_schedule
 
 __all__ = ["FoldedDatapath"]
-
-
-def _may_carry_noncanonical_nan(graph):
-    """Per node, whether its float32 value can be a NaN other than ``0x7FC00000``.
-
-    The policy of the spatial compiler (``may_carry_noncanonical_nan`` in :mod:`.compile` once the
-    NaN-guard change lands there; this helper then becomes that import).
-    """
-    flags = []
-    for node in graph.nodes:
-        if node.is_bool or node.op in FLOAT_OPS:
-            flags.append(False)
-        elif node.op in ("input", "neg"):
-            flags.append(True)
-        elif node.op == "const":
-            flags.append(bool(is_nan_bits(node.value)) and node.value != CANONICAL_NAN)
-        elif node.op == "where":
-            flags.append(flags[node.args[1]] or flags[node.args[2]])
-        else:
-            raise AssertionError(node.op)
-    return flags
 
 
 class FoldedDatapath(wiring.Component):
@@ -117,7 +97,7 @@ class FoldedDatapath(wiring.Component):
         self.select_bits = s.ii * (sum(sel(len(srcs)) for srcs, _ in self._ports.values())
                                    + self.units_used["addsub"]                   # the sub flag
                                    + self.units_used["cmp"] * sel(len(self._cmp_ops())))
-        noncanonical = _may_carry_noncanonical_nan(graph)
+        noncanonical = may_carry_noncanonical_nan(graph)
         self.nan_guarded_outputs = tuple((g, k) for g, idx in graph.outputs.items() for k, i in enumerate(idx)
                                          if noncanonical[i] and graph.nodes[i].op != "const")
         members = {g: In(data.ArrayLayout(32, len(idx))) for g, idx in graph.inputs.items()}
@@ -205,7 +185,18 @@ class FoldedDatapath(wiring.Component):
                     if row:
                         with m.Case(p):
                             m.d.comb += sig.eq(row)
+                with m.Default():                 # a complete case statement (Verilator CASEINCOMPLETE)
+                    m.d.comb += sig.eq(0)
             return sig
+
+        def select(target, sel, values):
+            """``target`` = ``values[sel]``, the last value also for any select beyond."""
+            with m.Switch(sel):
+                for j, v in enumerate(values[:-1]):
+                    with m.Case(j):
+                        m.d.comb += target.eq(v)
+                with m.Default():
+                    m.d.comb += target.eq(values[-1])
 
         def store(i):
             """Capture node ``i`` once per ``ii`` cycles, on its ready phase, into its chain."""
@@ -259,10 +250,7 @@ class FoldedDatapath(wiring.Component):
                             rows[(s.issue[i] + lat) % ii] = cmp_ops.index(nodes[i].op)
                     sel = table(f"cmp{u}_op", max(len(outs) - 1, 1).bit_length(), rows)
                     z = Signal(name=f"cmp{u}_z")
-                    with m.Switch(sel):
-                        for j, out in enumerate(outs):
-                            with m.Case(j):
-                                m.d.comb += z.eq(out)
+                    select(z, sel, outs)
                     results[kind, u] = z
         for node in nodes:                    # values, in topological order, and their storage
             i = node.index
@@ -285,10 +273,7 @@ class FoldedDatapath(wiring.Component):
                 m.d.comb += operand.eq(values[0])
             elif values:
                 sel = table(f"{kind}{u}_{'ab'[k]}_sel", (len(values) - 1).bit_length(), rows)
-                with m.Switch(sel):
-                    for j, v in enumerate(values):
-                        with m.Case(j):
-                            m.d.comb += operand.eq(v)
+                select(operand, sel, values)
         guarded = set(self.nan_guarded_outputs)
         for group, indices in self.graph.outputs.items():
             port = getattr(self, group)
