@@ -209,3 +209,14 @@ def test_report_stage_fold(capsys):
     assert "rollout stage folded onto addsub 1, mul 1, cmp 0 units" in text and "II 22 cycles (bound 22)" in text
     assert main(["report-stage", "--fold", "addsub=1,mul=1"]) != 0            # the quadrotor compares
     assert "0 'cmp' units but the graph has 6" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("units", [(1, 1, 1), (3, 2, 2)])
+def test_folded_verilog_lint_clean(units, tmp_path):
+    """Every table and multiplexer is a complete case statement; no width or unused-signal warnings."""
+    from sim.datapath import hierarchical_datapath
+    from sim.lint import lint_modules
+    graph = trace(_tiny, {"x": 3, "p": 1}, static=("p",))
+    _, library = hierarchical_datapath(graph, "tiny_fold_" + "_".join(map(str, units)), budget=budget(units))
+    report = lint_modules(library.write(tmp_path), jobs=1)
+    assert report.count == 0, report.summary()
