@@ -1,0 +1,224 @@
+"""Statistics of the on-chip noise generator (``hw.kernel.noise``), numpy golden model.
+
+Draws ``--draws`` values (default 10,000,000) in chunks of shape (2 seeds, 2 batches, R rollouts,
+25 steps, 4 channels), so memory stays bounded (about 30 MB per million draws in a chunk), and
+reports mean, variance, the exact Kolmogorov-Smirnov distance to N(0, 1) (from the counts of each
+distinct float32 value: the generator has at most 262,141 of them), the extreme draws, and the
+Pearson correlation between neighbouring seeds, batches, rollouts, steps and channels.
+
+``--synth`` instead synthesises the generator's datapath with Yosys for the xcu55c (``hw.synth``,
+flat, out of context): the whole generator and its Threefry-2x32-20 part alone (``bits`` outputs).
+
+``--fit`` instead refits the Gaussian correction (odd polynomials of degree 1..9 mapping the centred
+Irwin-Hall sum of 4 uniforms to N(0, 1) quantiles, least squares weighted by the density) and prints,
+per degree, the coefficients, the KS distance, the variance error and where the tails end: the
+numbers behind ``hw.kernel.noise``'s choice (degree 7).
+
+``--rtl N`` instead streams N counters through the generator's datapath on ``--simulator``
+(default Verilator) and compares every output bit-exact with the golden model.
+
+Usage: ``python bench/noise_stats.py [--draws N] [--seed S] [--synth] [--fit] [--rtl N [--simulator S]]``;
+prints a markdown table.
+"""
+
+import argparse
+import sys
+import time
+from pathlib import Path
+from statistics import NormalDist
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from hw.kernel.noise import TAIL_END, sample  # noqa: E402
+
+STEPS, CHANNELS = 25, 4
+#: Bounds of issue 11 (for >= 10,000,000 draws).
+BOUNDS = {"|mean|": 1e-3, "|variance - 1|": 2e-3, "KS distance": 0.01, "|correlation|": 2e-3}
+AXES = ("seed", "batch", "rollout", "step", "channel")
+PLURAL = {"seed": "seeds", "batch": "batches", "rollout": "rollouts", "step": "steps", "channel": "channels"}
+
+
+class _Pairs:
+    """Running sums for the Pearson correlation of (x, y) pairs."""
+
+    def __init__(self):
+        self.n = 0
+        self.sums = np.zeros(5)              # x, y, xx, yy, xy
+
+    def add(self, x, y):
+        x, y = x.astype(np.float64).ravel(), y.astype(np.float64).ravel()
+        self.n += x.size
+        self.sums += (x.sum(), y.sum(), x @ x, y @ y, x @ y)
+
+    def corr(self):
+        sx, sy, sxx, syy, sxy = self.sums / self.n
+        return (sxy - sx * sy) / np.sqrt((sxx - sx * sx) * (syy - sy * sy))
+
+
+def noise_statistics(draws, seed=0, rollouts_per_chunk=2500):
+    """Statistics of at least ``draws`` draws (rounded up to whole chunks): a dict, see the module docstring."""
+    if draws < 1:
+        raise ValueError(f"draws must be >= 1, not {draws}")
+    per_rollout = 4 * STEPS * CHANNELS
+    rollouts = min(rollouts_per_chunk, -(-draws // per_rollout))
+    chunks = -(-draws // (rollouts * per_rollout))
+    s = np.arange(2).reshape(2, 1, 1, 1, 1) + seed
+    b = np.arange(2).reshape(1, 2, 1, 1, 1) + 5
+    t = np.arange(STEPS).reshape(1, 1, 1, STEPS, 1)
+    c = np.arange(CHANNELS).reshape(1, 1, 1, 1, CHANNELS)
+    n, total, total_sq = 0, 0.0, 0.0
+    values, counts = np.zeros(0, np.float32), np.zeros(0, np.int64)
+    pairs = {axis: _Pairs() for axis in AXES}
+    lo, hi = np.inf, -np.inf
+    for k in range(chunks):
+        i = (np.arange(rollouts) + k * rollouts).reshape(1, 1, rollouts, 1, 1)
+        z = sample(s, b, i, t, c)
+        z64 = z.astype(np.float64)
+        n += z.size
+        total += z64.sum()
+        total_sq += (z64 * z64).sum()
+        lo, hi = min(lo, z.min()), max(hi, z.max())
+        u, cnt = np.unique(z, return_counts=True)
+        values, inverse = np.unique(np.concatenate([values, u]), return_inverse=True)
+        merged = np.zeros(len(values), np.int64)
+        np.add.at(merged, inverse, np.concatenate([counts, cnt]))
+        counts = merged
+        for axis, dim in zip(AXES, range(5)):
+            take = lambda sl: z[(slice(None),) * dim + (sl,)]
+            pairs[axis].add(take(slice(None, -1)), take(slice(1, None)))
+    mean = total / n
+    variance = total_sq / n - mean * mean
+    phi = np.vectorize(NormalDist().cdf)(values.astype(np.float64))
+    cdf_after = np.cumsum(counts) / n
+    cdf_before = cdf_after - counts / n
+    ks = max(np.max(np.abs(cdf_after - phi)), np.max(np.abs(cdf_before - phi)))
+    return {"draws": n, "mean": mean, "variance": variance, "ks": ks, "min": float(lo), "max": float(hi),
+            "distinct": len(values), "corr": {axis: pairs[axis].corr() for axis in AXES},
+            "pairs": {axis: pairs[axis].n for axis in AXES}}
+
+
+def table(stats):
+    """Markdown lines: each statistic, its bound, pass/fail."""
+    rows = [("|mean|", abs(stats["mean"]), BOUNDS["|mean|"]),
+            ("|variance - 1|", abs(stats["variance"] - 1), BOUNDS["|variance - 1|"]),
+            ("KS distance to N(0, 1)", stats["ks"], BOUNDS["KS distance"])]
+    rows += [(f"|corr| neighbouring {PLURAL[axis]} ({stats['pairs'][axis]:,} pairs)", abs(stats["corr"][axis]),
+              BOUNDS["|correlation|"]) for axis in AXES]
+    lines = [f"{stats['draws']:,} draws; extremes {stats['min']:.3f} .. {stats['max']:.3f} "
+             f"(tails end at +-{TAIL_END}); {stats['distinct']:,} distinct values", "",
+             "| statistic | value | bound | |", "|---|---:|---:|---|"]
+    lines += [f"| {name} | {value:.2e} | {bound:.0e} | {'ok' if value <= bound else 'FAIL'} |"
+              for name, value, bound in rows]
+    return lines, all(value <= bound for _, value, bound in rows)
+
+
+def fit_lines(k=4, grid=40_001):
+    """The correction fits (see the module docstring), continuous Irwin-Hall(k) model: markdown lines."""
+    from math import comb, factorial
+    x = np.linspace(0, k, grid)[1:-1]                  # the sum of k uniforms on [0, 1)
+    s = (x - k / 2) / k                                # hw.kernel.noise's s, in (-0.5, 0.5)
+    cdf = sum((-1) ** j * comb(k, j) * np.clip(x - j, 0, None) ** k for j in range(k + 1)) / factorial(k)
+    density = sum((-1) ** j * comb(k, j) * k * np.clip(x - j, 0, None) ** (k - 1) for j in range(k + 1)) / factorial(k)
+    normal = NormalDist()
+    target = np.vectorize(normal.inv_cdf)(np.clip(cdf, 1e-15, 1 - 1e-15))
+    lines = ["| degree | KS distance | variance - 1 | tails end at | coefficients c1, c3, ... |", "|---:|---:|---:|---:|---|"]
+    for degree in (1, 3, 5, 7, 9):
+        powers = np.arange(1, degree + 1, 2)
+        basis = s[:, None] ** powers
+        weight = np.sqrt(density)
+        coef = np.linalg.lstsq(basis * weight[:, None], target * weight, rcond=None)[0]
+        z = basis @ coef
+        ks = np.max(np.abs(cdf - np.vectorize(normal.cdf)(z)))
+        variance = np.sum(density * z * z) * (x[1] - x[0]) - 1
+        tail = float(0.5 ** powers @ coef)
+        lines.append(f"| {degree} | {ks:.1e} | {variance:.1e} | {tail:.2f} | {', '.join(f'{c:.8g}' for c in coef)} |")
+    return lines
+
+
+def rtl_vectors(n, rng):
+    """Streamed counters (i, t, c) (n, 3), key rows (seed, batch) (8, 2), the segment of each vector.
+
+    Edge values first: zero and all-ones counters and keys, the top bit of i, t's last step.
+    """
+    ctr = np.stack([rng.integers(0, 2 ** 32, n, dtype=np.uint64), rng.integers(0, 2 ** 24, n),
+                    rng.integers(0, 256, n)], axis=1).astype(np.uint32)
+    edges = np.array([[0, 0, 0], [0xFFFFFFFF, 2 ** 24 - 1, 255], [0x80000000, 1, 128], [1, 0, 3]], np.uint32)
+    ctr[:min(n, 4)] = edges[:min(n, 4)]
+    key = np.array([[0, 0], [0xFFFFFFFF, 0xFFFFFFFF], [7, 3], *rng.integers(0, 2 ** 32, (5, 2))], dtype=np.uint32)
+    return ctr, key, np.repeat(np.arange(len(key)), -(-n // len(key)))[:n]
+
+
+def rtl_mismatches(n, simulator="verilator", seed=None):
+    """Run ``n`` counters through the RTL generator; return the indices of rows differing from golden
+    (``z`` and both Threefry words, all 32 bits) and a description of the first one."""
+    from hw.dataflow import trace
+    from hw.kernel.noise import NOISE_INPUTS, noise_stage
+    from sim.datapath import run_datapath
+
+    if n < 1:
+        raise ValueError(f"RTL vector count must be >= 1, not {n}")
+    ctr, key, segment = rtl_vectors(n, np.random.default_rng(n if seed is None else seed))
+    graph = trace(noise_stage, NOISE_INPUTS, static=("key",), uint32=("key", "ctr"))
+    rtl = run_datapath(graph, "noise_dp", {"ctr": ctr}, {"key": key}, segment, simulator)
+    with np.errstate(over="ignore"):
+        golden = noise_stage([key[segment, 0], key[segment, 1]], [ctr[:, k] for k in range(3)])
+    z = golden["z"][0].view(np.uint32)
+    bits = np.stack(golden["bits"], axis=1)
+    bad = np.nonzero((rtl["z"][:, 0] != z) | np.any(rtl["bits"] != bits, axis=1))[0]
+    first = "" if not len(bad) else (
+        f"first: ctr {ctr[bad[0]]} key {key[segment[bad[0]]]} rtl {rtl['z'][bad[0]]} {rtl['bits'][bad[0]]} "
+        f"golden {z[bad[0]]:#x} {bits[bad[0]]}")
+    return bad, first
+
+
+def synth_lines():
+    """Yosys xcup LUT / FF / DSP / CARRY8 of the generator datapath and of its Threefry part: markdown."""
+    from hw.dataflow import Datapath, trace
+    from hw.emit import write_verilog
+    from hw.kernel.noise import NOISE_INPUTS, noise_stage
+    from hw.synth import SynthUnit, synthesize
+
+    out_dir = Path(__file__).resolve().parent.parent / "build" / "synth" / "verilog" / "noise"
+    threefry_only = lambda key, ctr: {"bits": noise_stage(key, ctr)["bits"]}
+    lines = ["| datapath | LUTs | FFs | DSPs | CARRY8 (equiv.) | LUT levels | latency (cycles) |", "|---|---:|---:|---:|---:|---:|---:|"]
+    for name, fn in (("noise_dp", noise_stage), ("noise_threefry_dp", threefry_only)):
+        datapath = Datapath(trace(fn, NOISE_INPUTS, static=("key",), uint32=("key", "ctr")))
+        path = write_verilog(datapath, name, out_dir)
+        r = synthesize([SynthUnit((path,), name)], mode="flat")
+        lines.append(f"| {name} | {r['luts']:,} | {r['ffs']:,} | {r['dsps']} | {r['carry8_equiv']} | {r['logic_levels']} | {datapath.latency} |")
+    return lines + ["", f"tool: {r['tool']}"]
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--draws", type=int, default=10_000_000)
+    parser.add_argument("--seed", type=int, default=0, help="first of the two seeds drawn")
+    parser.add_argument("--synth", action="store_true", help="synthesise the generator (Yosys, xcu55c) instead")
+    parser.add_argument("--rtl", type=int, metavar="N", help="check N counters RTL vs golden instead")
+    parser.add_argument("--fit", action="store_true", help="refit the Gaussian correction polynomial instead")
+    parser.add_argument("--simulator", default="verilator", choices=("verilator", "icarus"))
+    args = parser.parse_args(argv)
+    start = time.perf_counter()
+    if args.fit:
+        print("\n".join(fit_lines()))
+        return 0
+    if args.rtl is not None:
+        bad, first = rtl_mismatches(args.rtl, args.simulator)
+        print(f"{args.rtl:,} counters on {args.simulator}: {len(bad):,} rows differ from golden {first}"
+              f"({time.perf_counter() - start:.1f} s)")
+        return 0 if not len(bad) else 1
+    if args.synth:
+        print("\n".join(synth_lines()))
+        print(f"\n{time.perf_counter() - start:.1f} s")
+        return 0
+    stats = noise_statistics(args.draws, args.seed)
+    lines, ok = table(stats)
+    print("\n".join(lines))
+    print(f"\n{time.perf_counter() - start:.1f} s")
+    return 0 if ok else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
