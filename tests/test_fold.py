@@ -45,7 +45,7 @@ def test_schedule_reaches_bound_and_is_legal(model_name, name, units):
     slots = [(s.unit[i], s.issue[i] % s.ii) for i in range(len(graph.nodes)) if s.unit[i] is not None]
     assert len(slots) == len(set(slots)) == sum(counts.values())
     for node in graph.nodes:
-        at = s.issue[node.index] if node.op in KIND_OF else s.ready[node.index]
+        at = s.issue[node.index]
         for a in node.args:
             assert s.ready[a] is None or at is None or s.ready[a] <= at
         if node.op in KIND_OF:
@@ -220,3 +220,19 @@ def test_folded_verilog_lint_clean(units, tmp_path):
     _, library = hierarchical_datapath(graph, "tiny_fold_" + "_".join(map(str, units)), budget=budget(units))
     report = lint_modules(library.write(tmp_path), jobs=1)
     assert report.count == 0, report.summary()
+
+
+def test_integer_ops_folded_amaranth_sim():
+    """The noise tests' graph with every uint32 op, folded, against numpy (amaranth.sim)."""
+    from test_noise import _all_int_ops
+    graph = trace(_all_int_ops, {"x": 2, "k": 2}, uint32=("k",))
+    dp = FoldedDatapath(graph, budget((1, 1, 1)))
+    rng = np.random.default_rng(5)
+    x = rng.normal(0, 4, (30, 2)).astype(np.float32)
+    k = rng.integers(0, 2 ** 32, (30, 2), dtype=np.uint64).astype(np.uint32)
+    k[:2] = [[0xFFFFFFFF, 1], [0x80000000, 0xFFFFFFFF]]
+    with np.errstate(over="ignore"):
+        golden = np.stack([np.asarray(v).view(np.uint32) if np.asarray(v).dtype == np.float32 else v
+                           for v in _all_int_ops([x[:, 0], x[:, 1]], [k[:, 0], k[:, 1]])["y"]], axis=1)
+    rtl = _simulate(dp, {"x": x.view(np.uint32), "k": k}, {})
+    np.testing.assert_array_equal(rtl["y"], golden)

@@ -26,8 +26,9 @@ Hardware, per the schedule:
   memory to save anything over its addressing (see :attr:`storage_bits` for the count). The
   quadrotor rollout stage at budget (1, 1, 1) needs 4,677 bits this way, 52,101 with one delay line
   per unit output (each as long as the unit's longest-lived value).
-- Logic operations are dedicated combinational logic on tapped values, evaluated on the cycle their
-  latest operand appears, and stored like any value.
+- Logic and integer operations are dedicated logic on tapped values, reading them on the cycle the
+  latest appears (``iadd`` ends in a register, one cycle, as in the spatial compiler), and stored
+  like any value.
 
 NaN policy as the spatial compiler's (:func:`~hw.dataflow.compile.may_carry_noncanonical_nan`): an
 output that can carry a NaN other than ``0x7FC00000`` (an input passed through, ``-x``, a ``where``
@@ -42,7 +43,7 @@ from hw.fp import is_nan_bits, make_core, resolve_latency
 from hw.fp.float32 import CANONICAL_NAN, unpack
 
 from .compile import may_carry_noncanonical_nan
-from .graph import CORE_OPS
+from .graph import CORE_OPS, INT_LATENCY
 from .modulo import UNIT_KINDS, modulo_schedule
 
 __all__ = ["FoldedDatapath"]
@@ -112,9 +113,8 @@ class FoldedDatapath(wiring.Component):
         """(producer, cycle) of every operand read (core ops at issue, logic when evaluated) and output."""
         s, reads = self.schedule, []
         for node in self.graph.nodes:
-            at = s.issue[node.index] if node.op in CORE_OPS else s.ready[node.index]
-            if node.op not in ("input", "const") and at is not None:
-                reads += [(a, at) for a in node.args]
+            if s.issue[node.index] is not None:
+                reads += [(a, s.issue[node.index]) for a in node.args]
         reads += [(i, self.latency) for idx in self.graph.outputs.values() for i in idx]
         return reads
 
@@ -259,12 +259,11 @@ class FoldedDatapath(wiring.Component):
             elif node.op in CORE_OPS:
                 live[i] = results[s.unit[i]]
             elif node.op != "input":
-                args = [read(a, s.ready[i]) if s.ready[i] is not None else live[a] for a in node.args]
-                value = {"neg": lambda: Cat(args[0][:31], ~args[0][31]), "and": lambda: args[0] & args[1],
-                         "or": lambda: args[0] | args[1], "not": lambda: ~args[0],
-                         "where": lambda: Mux(args[0], args[1], args[2])}[node.op]()
-                live[i] = Signal(1 if node.is_bool else 32, name=f"n{i}_{node.op}")
-                m.d.comb += live[i].eq(value)
+                at = s.issue[i]
+                args = [live[a] if at is None else read(a, at) for a in node.args]
+                live[i] = Signal(1 if node.is_bool else 32, name=f"n{i}_{node.op}", reset_less=True)
+                domain = m.d.sync if at is not None and INT_LATENCY.get(node.op) else m.d.comb
+                domain += live[i].eq(self._logic(node, args))
             store(i)
         for (kind, u, k), (srcs, rows) in self._ports.items():   # operand multiplexers
             operand = units[kind, u][k]
@@ -279,7 +278,7 @@ class FoldedDatapath(wiring.Component):
             port = getattr(self, group)
             for k, i in enumerate(indices):
                 out = read(i, self.latency)
-                if nodes[i].op == "const" and bool(is_nan_bits(nodes[i].value)):
+                if nodes[i].op == "const" and not nodes[i].is_int and bool(is_nan_bits(nodes[i].value)):
                     out = Const(CANONICAL_NAN, 32)
                 elif (group, k) in guarded:
                     out = Mux(unpack(out).is_nan, CANONICAL_NAN, out)
@@ -291,6 +290,19 @@ class FoldedDatapath(wiring.Component):
             valid = reg
         m.d.comb += self.o_valid.eq(valid)
         return m
+
+    @staticmethod
+    def _logic(node, args):
+        """The value of a logic or integer node from its operands (as the spatial compiler computes it)."""
+        n = node.value
+        ops = {"neg": lambda: Cat(args[0][:31], ~args[0][31]), "and": lambda: args[0] & args[1],
+               "or": lambda: args[0] | args[1], "not": lambda: ~args[0],
+               "where": lambda: Mux(args[0], args[1], args[2]),
+               "iadd": lambda: (args[0] + args[1])[:32], "xor": lambda: args[0] ^ args[1],
+               "iand": lambda: args[0] & args[1], "ior": lambda: args[0] | args[1],
+               "shl": lambda: Cat(Const(0, n), args[0][:32 - n]), "shr": lambda: Cat(args[0][n:], Const(0, n)),
+               "rotl": lambda: args[0].rotate_left(n), "as_float": lambda: args[0], "as_uint": lambda: args[0]}
+        return ops[node.op]()
 
     def _phase_rows(self, kind, u, predicate):
         """Per phase, ``predicate(op)`` of the op unit ``(kind, u)`` issues then (``None`` when idle)."""

@@ -4,7 +4,7 @@ Pure Python, no hardware: :class:`~hw.dataflow.fold.FoldedDatapath` builds what 
 
 A budget gives a number of units per kind (:data:`UNIT_KINDS`): ``addsub`` units do ``add`` and
 ``sub``, ``mul`` units ``mul``, ``cmp`` units ``lt``/``le``/``eq``; ``neg``, ``and``, ``or``, ``not``
-and ``where`` stay as dedicated logic. One input set (one rollout step) enters every ``ii`` cycles;
+and ``where`` (and the integer ops) stay as dedicated logic. One input set (one rollout step) enters every ``ii`` cycles;
 successive sets are independent, so the graph has no recurrence and a modulo reservation table
 (``ii`` rows per kind, one column per unit) always admits every operation: placing the operations in
 topological order, each at the first cycle at or after its operands' arrival whose row
@@ -16,7 +16,7 @@ row is found within ``ii`` cycles).
 from dataclasses import dataclass
 from math import ceil
 
-from .graph import CORE_OPS
+from .graph import CORE_OPS, INT_LATENCY
 
 __all__ = ["UNIT_KINDS", "KIND_OF", "kind_counts", "check_budget", "parse_budget", "ii_bound", "ModuloSchedule", "modulo_schedule"]
 
@@ -95,11 +95,12 @@ class ModuloSchedule:
     ii_bound : the resource bound ``max_k ceil(ops_k / units_k)``.
     budget : kind -> units.
     unit_latency : kind -> core latency (cycles) of that kind's units.
-    issue : per node, the cycle (after its set entered) a core op issues on its unit, else ``None``.
+    issue : per node, the cycle (after its set entered) a core op issues on its unit or a logic or
+        integer op reads its operands (``None``: inputs, constants, static nodes).
     unit : per node, ``(kind, unit number)`` for core ops, else ``None``.
     ready : per node, the cycle its value is available (``None``: static, i.e. parameters and
-        constants only, readable at any time). Inputs are ready at 0; a logic node when its latest
-        operand is (it is combinational).
+        constants only, readable at any time). Inputs are ready at 0; a logic or integer node when
+        its latest operand is, plus :data:`~hw.dataflow.graph.INT_LATENCY` (``iadd`` is registered).
     latency : cycles from an input set to its outputs (the latest output's ready cycle).
     """
 
@@ -151,8 +152,9 @@ def modulo_schedule(graph, budget, latencies):
             continue
         arrivals = [ready[a] for a in node.args if ready[a] is not None]
         earliest = max(arrivals, default=0)
-        if node.op not in KIND_OF:                    # logic: combinational, static if its operands are
-            ready.append(earliest if arrivals else None)
+        if node.op not in KIND_OF:                    # logic and integer ops: dedicated, static if their operands are
+            issue[-1] = earliest if arrivals else None
+            ready.append(earliest + INT_LATENCY.get(node.op, 0) if arrivals else None)
             continue
         kind = KIND_OF[node.op]
         cycle = earliest
