@@ -1,0 +1,238 @@
+"""The folding compiler: modulo schedule, bad budgets, and folded datapaths bit-exact against the golden model."""
+
+import numpy as np
+import pytest
+from amaranth.sim import Simulator
+
+from hw.dataflow import FoldedDatapath, check_budget, ii_bound, modulo_schedule, trace, where
+from hw.dataflow.modulo import KIND_OF
+from hw.fp import DEFAULT_LATENCY, assert_no_flush_to_zero
+from hw.kernel import DoubleIntegrator, Quadrotor, rollout_stage_fn, terminal_stage_fn, trace_stages
+from hw.kernel.golden import eval_stage
+
+from stage_vectors import stage_vectors
+
+assert_no_flush_to_zero()
+
+MODELS = {"quadrotor": Quadrotor(), "double_integrator": DoubleIntegrator()}
+BUDGETS = [(1, 1, 1), (2, 2, 1), (4, 4, 1), (8, 8, 2), (16, 16, 2)]
+
+
+def budget(t):
+    return dict(zip(("addsub", "mul", "cmp"), t))
+
+
+def stage(model_name, name):
+    model = MODELS[model_name]
+    graph = trace_stages(model)[0 if name == "rollout" else 1]
+    return model, graph, rollout_stage_fn(model) if name == "rollout" else terminal_stage_fn(model)
+
+
+# -- schedule --------------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("units", BUDGETS)
+@pytest.mark.parametrize("name", ["rollout", "terminal"])
+@pytest.mark.parametrize("model_name", list(MODELS))
+def test_schedule_reaches_bound_and_is_legal(model_name, name, units):
+    """II equals the resource bound; no unit issues twice on a phase; every operand is ready in time."""
+    _, graph, _ = stage(model_name, name)
+    s = modulo_schedule(graph, budget(units), DEFAULT_LATENCY)
+    counts = {}
+    for node in graph.nodes:
+        if node.op in KIND_OF:
+            counts[KIND_OF[node.op]] = counts.get(KIND_OF[node.op], 0) + 1
+    assert s.ii == max(-(-n // budget(units)[k]) for k, n in counts.items()) == ii_bound(graph, budget(units))
+    slots = [(s.unit[i], s.issue[i] % s.ii) for i in range(len(graph.nodes)) if s.unit[i] is not None]
+    assert len(slots) == len(set(slots)) == sum(counts.values())
+    for node in graph.nodes:
+        at = s.issue[node.index]
+        for a in node.args:
+            assert s.ready[a] is None or at is None or s.ready[a] <= at
+        if node.op in KIND_OF:
+            assert s.ready[node.index] == s.issue[node.index] + DEFAULT_LATENCY[node.op]
+    assert s.interleave == -(-s.latency // s.ii)
+
+
+# -- bad budgets -----------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("bad, message", [
+    ({"addsub": 1, "mul": 0, "cmp": 1}, "0 'mul' units but the graph has 73"),
+    ({"addsub": 1, "mul": 1}, "0 'cmp' units but the graph has 6"),
+    ({"addsub": -1, "mul": 1, "cmp": 1}, "'addsub' must be a non-negative integer, not -1"),
+    ({"addsub": 1.5, "mul": 1, "cmp": 1}, "'addsub' must be a non-negative integer, not 1.5"),
+    ({"addsub": 1, "mul": True, "cmp": 1}, "'mul' must be a non-negative integer, not True"),
+    ({"addsub": 1, "mul": 1, "cmp": 1, "div": 1}, "Unknown unit kind 'div'"),
+    ({"add": 1, "mul": 1, "cmp": 1}, "Unknown unit kind 'add'"),
+    ((1, 1, 1), "must map unit kinds"),
+])
+def test_bad_budget_is_named(bad, message):
+    graph = trace_stages(MODELS["quadrotor"])[0]
+    with pytest.raises(ValueError, match=message):
+        FoldedDatapath(graph, bad)
+
+
+def test_budget_without_graph_allows_unused_kinds():
+    assert check_budget({"mul": 2}) == {"addsub": 0, "mul": 2, "cmp": 0}
+    graph = trace_stages(MODELS["double_integrator"])[0]        # no comparisons: cmp may be 0
+    assert FoldedDatapath(graph, {"addsub": 1, "mul": 1}).ii == 22
+
+
+def test_config_fold():
+    from hw.config import Fold
+    fold = Fold.parse("addsub=4, mul=4, cmp=1").check_model("quadrotor")
+    assert fold == Fold(4, 4, 1) and fold.tag == "f4_4_1" and str(fold) == "addsub=4,mul=4,cmp=1"
+    assert Fold.parse("addsub=2,mul=3").check_model("double_integrator").budget == {"addsub": 2, "mul": 3, "cmp": 0}
+    with pytest.raises(ValueError, match="quadrotor rollout stage: .*0 'cmp' units"):
+        Fold(cmp=0).check_model("quadrotor")
+    with pytest.raises(ValueError, match="'mul' must be a non-negative integer, not -2"):
+        Fold(mul=-2)
+    with pytest.raises(ValueError, match="'cmp' must be a non-negative integer, not 1.0"):
+        Fold(cmp=1.0)
+    for text, message in [("addsub=4,div=1", "Unknown unit kind 'div'"), ("mul=two", "not 'two'"),
+                          ("addsub=1,addsub=2", "'addsub' given twice"), ("mul:4", "not KIND=UNITS")]:
+        with pytest.raises(ValueError, match=message):
+            Fold.parse(text)
+
+
+def test_shared_unit_needs_one_latency():
+    graph = trace_stages(MODELS["double_integrator"])[0]
+    with pytest.raises(ValueError, match="sharing a 'addsub' unit need one latency"):
+        FoldedDatapath(graph, budget((1, 1, 1)), latencies={"sub": 3})
+
+
+# -- amaranth.sim: a tiny graph with every kind of operation ------------------------------------------
+
+def _tiny(x, p):
+    a = x[0] * x[1] - p[0]
+    b = x[2] + a * x[0]
+    hit = (a < b) & ~(x[0] == p[0]) | (x[1] <= a)
+    return {"y": [where(hit, a, b) * b, -x[2], x[1]], "z": [b - a]}
+
+
+def _simulate(dp, streamed, static):
+    """Outputs of ``dp`` under amaranth.sim, one input set every ``dp.ii`` cycles: group -> (N, k) uint32."""
+    n = len(next(iter(streamed.values())))
+    out = {g: [] for g in dp.graph.outputs}
+
+    async def bench(ctx):
+        for g, v in static.items():
+            ctx.set(getattr(dp, g), [int(w) for w in v])
+        fed = 0
+        for cycle in range(n * dp.ii + dp.latency + 1):
+            if cycle % dp.ii == 0 and fed < n:
+                for g, v in streamed.items():
+                    ctx.set(getattr(dp, g), [int(w) for w in v[fed]])
+                ctx.set(dp.i_valid, 1)
+                fed += 1
+            else:
+                ctx.set(dp.i_valid, 0)
+            if ctx.get(dp.o_valid):
+                for g in out:
+                    out[g].append(list(ctx.get(getattr(dp, g))))
+            await ctx.tick()
+
+    sim = Simulator(dp)
+    sim.add_clock(1e-6)
+    sim.add_testbench(bench)
+    sim.run()
+    return {g: np.array(v, dtype=np.uint32) for g, v in out.items()}
+
+
+@pytest.mark.parametrize("units", [(1, 1, 1), (2, 1, 1), (3, 2, 2)])
+def test_tiny_graph_amaranth_sim(units):
+    graph = trace(_tiny, {"x": 3, "p": 1}, static=("p",))
+    dp = FoldedDatapath(graph, budget(units), latencies={"add": 3, "sub": 3, "lt": 2, "le": 2, "eq": 2})
+    rng = np.random.default_rng(list(units))
+    x = rng.normal(0, 2, size=(40, 3)).astype(np.float32).view(np.uint32)
+    x[::7, 1] = 0x7FA00001                                            # a signalling NaN passed through
+    p = np.array([0.5], dtype=np.float32).view(np.uint32)
+    rtl = _simulate(dp, {"x": x}, {"p": p})
+    golden = eval_stage(_tiny, x=x, p=p)
+    assert dp.nan_guarded_outputs == (("y", 1), ("y", 2))
+    assert dp.interleave > 1                                          # sets really overlap in flight
+    for g, bits in golden.items():
+        assert rtl[g].shape == bits.shape
+        np.testing.assert_array_equal(rtl[g], bits)
+
+
+# -- Verilator / Icarus: folded stages against the golden model, all 32 bits ---------------------------
+
+#: (model, simulator, budget) -> vectors per stage: what the suite runs (each Verilator build of a
+#: folded quadrotor stage costs about a minute). ``bench/fold_bit_exact.py`` runs the issue's full counts.
+CASES = {("double_integrator", "verilator", (1, 1, 1)): 2_000,
+         ("double_integrator", "verilator", (2, 2, 1)): 2_000,
+         ("double_integrator", "verilator", (4, 4, 1)): 2_000,
+         ("double_integrator", "icarus", (1, 1, 1)): 300,
+         ("quadrotor", "verilator", (4, 4, 1)): 2_000}
+
+
+def folded_stage_mismatches(model_name, name, simulator, units, n, seed=11):
+    """Run ``n`` stage vectors through the folded stage; returns (mismatching rows, inf/NaN outputs)."""
+    from sim.datapath import run_datapath
+    model, graph, fn = stage(model_name, name)
+    rng = np.random.default_rng([seed, n, len(name), *units])
+    streamed, static, segment = stage_vectors(model, n, max(1, n // 100), rng, with_u=(name == "rollout"))
+    tag = "_".join(map(str, units))
+    rtl = run_datapath(graph, f"{model_name}_{name}_fold_{tag}", streamed, static, segment, simulator,
+                       budget=budget(units))
+    mismatches, specials = 0, 0
+    for s in np.unique(segment):
+        rows = segment == s
+        golden = eval_stage(fn, **{g: v[rows] for g, v in streamed.items()}, p=static["p"][s])
+        for group, bits in golden.items():
+            bad = np.nonzero(np.any(bits != rtl[group][rows], axis=1))[0]
+            mismatches += len(bad)
+            specials += int(np.sum((bits & 0x7F800000) == 0x7F800000))
+            if len(bad):
+                i = bad[0]
+                print(f"{group} row {i}: rtl {[hex(v) for v in rtl[group][rows][i]]} "
+                      f"golden {[hex(v) for v in bits[i]]}")
+    return mismatches, specials
+
+
+@pytest.mark.parametrize("name", ["rollout", "terminal"])
+@pytest.mark.parametrize("model_name, simulator, units", list(CASES))
+def test_folded_stage_bit_exact(model_name, simulator, units, name, record_property):
+    n = CASES[model_name, simulator, units]
+    mismatches, specials = folded_stage_mismatches(model_name, name, simulator, units, n)
+    print(f"{model_name} {name} folded {units} on {simulator}: {n} vectors, {specials} inf/NaN outputs, "
+          f"{mismatches} mismatching rows")
+    assert mismatches == 0
+    assert specials > 0                              # the special cases really reached the outputs
+    record_property("vectors", (f"{simulator} folded {model_name} {name}", n))
+
+
+def test_report_stage_fold(capsys):
+    from host.cli import main
+    assert main(["report-stage", "--model", "double_integrator", "--fold", "addsub=1,mul=1"]) == 0
+    text = capsys.readouterr().out
+    assert "rollout stage folded onto addsub 1, mul 1, cmp 0 units" in text and "II 22 cycles (bound 22)" in text
+    assert main(["report-stage", "--fold", "addsub=1,mul=1"]) != 0            # the quadrotor compares
+    assert "0 'cmp' units but the graph has 6" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("units", [(1, 1, 1), (3, 2, 2)])
+def test_folded_verilog_lint_clean(units, tmp_path):
+    """Every table and multiplexer is a complete case statement; no width or unused-signal warnings."""
+    from sim.datapath import hierarchical_datapath
+    from sim.lint import lint_modules
+    graph = trace(_tiny, {"x": 3, "p": 1}, static=("p",))
+    _, library = hierarchical_datapath(graph, "tiny_fold_" + "_".join(map(str, units)), budget=budget(units))
+    report = lint_modules(library.write(tmp_path), jobs=1)
+    assert report.count == 0, report.summary()
+
+
+def test_integer_ops_folded_amaranth_sim():
+    """The noise tests' graph with every uint32 op, folded, against numpy (amaranth.sim)."""
+    from test_noise import _all_int_ops
+    graph = trace(_all_int_ops, {"x": 2, "k": 2}, uint32=("k",))
+    dp = FoldedDatapath(graph, budget((1, 1, 1)))
+    rng = np.random.default_rng(5)
+    x = rng.normal(0, 4, (30, 2)).astype(np.float32)
+    k = rng.integers(0, 2 ** 32, (30, 2), dtype=np.uint64).astype(np.uint32)
+    k[:2] = [[0xFFFFFFFF, 1], [0x80000000, 0xFFFFFFFF]]
+    with np.errstate(over="ignore"):
+        golden = np.stack([np.asarray(v).view(np.uint32) if np.asarray(v).dtype == np.float32 else v
+                           for v in _all_int_ops([x[:, 0], x[:, 1]], [k[:, 0], k[:, 1]])["y"]], axis=1)
+    rtl = _simulate(dp, {"x": x.view(np.uint32), "k": k}, {})
+    np.testing.assert_array_equal(rtl["y"], golden)
