@@ -1,7 +1,7 @@
 """Folded stages against the golden model at the issue's counts: all 32 bits of every output.
 
 For each budget, the folded rollout and terminal stages of a model are built for each simulator and
-fed the stage vectors of ``tests/stage_vectors.py`` (inf/NaN, zeros, subnormals, box faces mixed
+fed the stage vectors of ``hw/kernel/vectors.py`` (inf/NaN, zeros, subnormals, box faces mixed
 in), one vector every ``ii`` cycles. Prints, per run, vectors, inf/NaN outputs, mismatching rows and
 wall time; exit status 1 on any mismatch. The test suite runs a smaller set (``tests/test_fold.py``).
 
@@ -14,13 +14,11 @@ Usage::
 import argparse
 import sys
 import time
-from pathlib import Path
 
-REPO_ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(REPO_ROOT))
-sys.path.insert(0, str(REPO_ROOT / "tests"))
+import numpy as np
 
-from test_fold import folded_stage_mismatches        # noqa: E402
+from hw.kernel import MODELS
+from sim.stage_check import stage_mismatches
 
 COUNTS = {"verilator": 10_000, "icarus": 1_000}
 
@@ -41,7 +39,11 @@ def main(argv=None):
             for name in args.stages:
                 n = args.vectors or COUNTS[simulator]
                 start = time.monotonic()
-                mismatches, specials = folded_stage_mismatches(args.model, name, simulator, units, n, seed=23)
+                rng = np.random.default_rng([23, n, len(name), *units])
+                budget = dict(zip(("addsub", "mul", "cmp"), units))
+                mismatches, specials = stage_mismatches(MODELS[args.model](), name, simulator, n, rng,
+                                                        f"{args.model}_{name}_fold_{text.replace(',', '_')}",
+                                                        budget=budget)
                 print(f"{args.model} {name} folded {units} on {simulator}: {n} vectors, {specials} inf/NaN outputs, "
                       f"{mismatches} mismatching rows, {time.monotonic() - start:.0f} s", flush=True)
                 failed += mismatches > 0 or specials == 0

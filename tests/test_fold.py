@@ -10,7 +10,7 @@ from hw.fp import DEFAULT_LATENCY, assert_no_flush_to_zero
 from hw.kernel import DoubleIntegrator, Quadrotor, rollout_stage_fn, terminal_stage_fn, trace_stages
 from hw.kernel.golden import eval_stage
 
-from stage_vectors import stage_vectors
+from sim.stage_check import stage_mismatches
 
 assert_no_flush_to_zero()
 
@@ -168,26 +168,10 @@ CASES = {("double_integrator", "verilator", (1, 1, 1)): 2_000,
 
 def folded_stage_mismatches(model_name, name, simulator, units, n, seed=11):
     """Run ``n`` stage vectors through the folded stage; returns (mismatching rows, inf/NaN outputs)."""
-    from sim.datapath import run_datapath
-    model, graph, fn = stage(model_name, name)
     rng = np.random.default_rng([seed, n, len(name), *units])
-    streamed, static, segment = stage_vectors(model, n, max(1, n // 100), rng, with_u=(name == "rollout"))
     tag = "_".join(map(str, units))
-    rtl = run_datapath(graph, f"{model_name}_{name}_fold_{tag}", streamed, static, segment, simulator,
-                       budget=budget(units))
-    mismatches, specials = 0, 0
-    for s in np.unique(segment):
-        rows = segment == s
-        golden = eval_stage(fn, **{g: v[rows] for g, v in streamed.items()}, p=static["p"][s])
-        for group, bits in golden.items():
-            bad = np.nonzero(np.any(bits != rtl[group][rows], axis=1))[0]
-            mismatches += len(bad)
-            specials += int(np.sum((bits & 0x7F800000) == 0x7F800000))
-            if len(bad):
-                i = bad[0]
-                print(f"{group} row {i}: rtl {[hex(v) for v in rtl[group][rows][i]]} "
-                      f"golden {[hex(v) for v in bits[i]]}")
-    return mismatches, specials
+    return stage_mismatches(MODELS[model_name], name, simulator, n, rng, f"{model_name}_{name}_fold_{tag}",
+                            budget=budget(units))
 
 
 @pytest.mark.parametrize("name", ["rollout", "terminal"])
