@@ -5,7 +5,7 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 PYTEST_ARGS ?=
 
-.PHONY: test demo verilog synth bench soak iverilog clean
+.PHONY: test demo verilog synth implement bench soak iverilog clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -47,6 +47,15 @@ synth: $(STAMP)
 	$(BIN)/mppi-accel synth $(SHAPE)
 	$(BIN)/mppi-accel synth-cores
 	$(BIN)/python bench/synth_table.py
+
+## implement: place and route on ECP5 (nextpnr): the rollout datapath of the shape above (UNIT=, DEVICE=,
+## SEEDS=), then every float core at every latency (build/implement/cores.md, docs/figures/cores_fmax.png)
+UNIT   ?= rollout
+DEVICE ?= ecp5-85
+SEEDS  ?= 3
+implement: $(STAMP)
+	-$(BIN)/mppi-accel implement --unit $(UNIT) $(SHAPE) --device $(DEVICE) --seeds $(SEEDS)
+	$(BIN)/python bench/implement_cores.py --device $(DEVICE) --seeds $(SEEDS)
 
 ## bench: array throughput for the paper's Table I shapes (cycles, build time, simulation speed)
 bench: $(STAMP)

@@ -50,6 +50,8 @@ def test_core_synthesis_cache_cli_and_bench(tmp_path, monkeypatch, capsys):
     assert main(["synth", "--core", "lt", "--latency", "1", "--json"]) == 0
     printed = json.loads(capsys.readouterr().out)
     assert printed["cached"] and printed["luts"] == first["luts"] and all(key in printed for key in KEYS)
+    from hw.synth.estimate import xcup_fmax_estimate
+    assert printed["fmax_est_mhz"] == xcup_fmax_estimate(first["logic_levels"]) and printed["rollout_steps_per_s"] is None
 
     bench = _bench()  # table and plot code, with the real core result standing in for one shape
     row = {**first, "pipelines": 1, "stages": 25, "stage_size": 1, "rollouts_per_cycle": rollouts_per_cycle(1, 1)}

@@ -2,7 +2,9 @@
 
 ``synth --core add --latency 2`` synthesises one float core; ``synth --pipelines P --horizon H
 --stage-size S`` the rollout array. ``--json`` prints one JSON object instead of the table.
-``synth-cores`` synthesises every float core at every latency and writes ``build/synth/cores.md``.
+With ``--json`` the object also has ``fmax_est_mhz``, a clock *estimate* for UltraScale+ from the LUT
+levels (:mod:`hw.synth.estimate`), and ``rollout_steps_per_s`` (= that x rollout steps per cycle, P x K
+for the array). ``synth-cores`` synthesises every float core at every latency and writes ``build/synth/cores.md``.
 """
 
 import json
@@ -50,6 +52,16 @@ def _check(args):
     return "array"
 
 
+def clock_estimate(result, kind):
+    """``fmax_est_mhz`` (xcup, from the LUT levels: an estimate, see :mod:`hw.synth.estimate`),
+    ``rollout_steps_per_cycle`` (P x K for the array, ``None`` for a core) and ``rollout_steps_per_s``."""
+    from hw.synth.estimate import rollout_steps_per_s, xcup_fmax_estimate
+    fmax = xcup_fmax_estimate(result["logic_levels"])
+    steps = result["pipelines"] * result["stages"] if kind == "array" else None
+    return {"fmax_est_mhz": fmax, "fmax_est_basis": "estimate from LUT levels (hw/synth/estimate.py), not timing",
+            "rollout_steps_per_cycle": steps, "rollout_steps_per_s": rollout_steps_per_s(fmax, steps)}
+
+
 def run(args):
     kind = _check(args)
     if isinstance(args.jobs, bool) or args.jobs < 1:
@@ -71,6 +83,7 @@ def run(args):
     except (ImportError, RuntimeError) as error:
         print(f"mppi-accel synth: error: {error}", file=sys.stderr)
         return 1
+    result.update(clock_estimate(result, kind))
     if args.json:
         print(json.dumps(result, sort_keys=True))
     else:

@@ -34,6 +34,11 @@ def result_lines(result, title):
               f"  {'MUXF7/8':<15} {result['muxf']:>10}",
               f"  LUT levels      {result['logic_levels']:>10}   (most LUTs on one register-to-register path)",
               f"  longest path    {lp['cells']:>10}   cells: {path or '-'}"]
+    if result.get("fmax_est_mhz") is not None:
+        lines.append(f"  fmax estimate   {result['fmax_est_mhz']:>10.1f}   MHz from the LUT levels (an estimate, "
+                     "see hw.synth.estimate)")
+    if result.get("rollout_steps_per_s"):
+        lines.append(f"  rollout steps/s {result['rollout_steps_per_s']:>10.4g}   at that estimate")
     if result.get("rollouts_per_cycle") is not None:
         lines.append(f"  rollouts/cycle  {result['rollouts_per_cycle']:>10.3f}   (P / S)")
     if result.get("workarounds"):

@@ -1,0 +1,110 @@
+"""Smoke test of the ECP5 place-and-route flow (hw.synth.implement, ``mppi-accel implement``).
+
+One real Yosys ``synth_ecp5`` + nextpnr-ecp5 run on the smallest core (a compare at latency 1: a few
+seconds once YoWASP has compiled its WebAssembly modules, which the first call on a machine does for a
+few minutes), then cache hits; the rest is checked without running the tools.
+"""
+
+import json
+
+import pytest
+
+from hw.fp import MAX_LATENCY
+from hw.synth import ecp5
+from hw.synth import implement as impl
+from hw.synth.estimate import F_CAP_MHZ, T_FIXED_NS, T_LEVEL_NS, xcup_fmax_estimate
+from hw.synth.nextpnr import NextpnrError, failure_from_log
+
+LATENCY = min(1, MAX_LATENCY["lt"])
+JSON_KEYS = ("device", "lut4", "ff", "mult18", "alu54", "dp16kd", "lutram", "lut4_pct", "fmax_mhz", "fmax_best_mhz",
+             "critical_path", "seconds", "fits", "rollout_steps_per_s")
+
+
+def _no_tools(monkeypatch):
+    """Make any Yosys or nextpnr start fail the test."""
+    def refuse(*args, **kwargs):
+        raise AssertionError("a tool was started")
+    monkeypatch.setattr("hw.synth.flow.run_yosys", refuse)
+    monkeypatch.setattr("hw.synth.hierarchy.run_yosys", refuse)
+    monkeypatch.setattr(impl, "run_nextpnr", refuse)
+
+
+def test_core_placed_routed_then_cached(tmp_path, monkeypatch, capsys):
+    kw = {"op": "lt", "latency": LATENCY, "seeds": 1, "cache_dir": tmp_path / "cache", "verilog_dir": tmp_path / "v"}
+    first = impl.implement("core", **kw)
+    assert first["fits"] and not first["cached"] and first["device"] == "ecp5-85" and first["part"] == "LFE5U-85F"
+    assert all(key in first for key in JSON_KEYS)
+    assert 20 < first["lut4"] < 1000 and first["mult18"] == 0 and first["dp16kd"] == 0
+    assert first["ff"] >= 1 and first["ff"] + first["ff_wrapper"] == first["yosys"]["ff"]
+    assert first["ff_wrapper"] >= 64  # both operands registered by the out-of-context wrapper
+    cp = first["critical_path"]
+    assert cp["logic_ns"] > 0 and cp["routing_ns"] > 0
+    assert abs(1000.0 / first["fmax_mhz"] - (cp["logic_ns"] + cp["routing_ns"])) < 0.05  # fmax is that path
+    assert first["fmax_mhz"] == first["fmax_best_mhz"] and first["pnr_seconds"][0] > 0
+
+    _no_tools(monkeypatch)  # the second call is served from the cache
+    second = impl.implement("core", **kw)
+    assert second["cached"] and {k: second[k] for k in ("lut4", "ff", "fmax_mhz", "critical_path")} == \
+        {k: first[k] for k in ("lut4", "ff", "fmax_mhz", "critical_path")}
+
+    monkeypatch.setattr(impl, "IMPLEMENT_DIR", tmp_path)  # the CLI, on the same cache: cache/ under it
+    from host.cli import main
+    assert main(["implement", "--core", "lt", "--latency", str(LATENCY), "--seeds", "1", "--json"]) == 0
+    printed = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert printed["fmax_mhz"] == first["fmax_mhz"] and printed["cached"]
+
+    def too_big(*args, **kwargs):  # nextpnr's own refusal becomes "fits": false with both counts
+        raise NextpnrError("nextpnr-ecp5 failed", {"MULT18X18D": (292, 156), "TRELLIS_COMB": (10, 83640)})
+    monkeypatch.setattr(impl, "run_nextpnr", too_big)
+    refused = impl.implement("core", **{**kw, "seeds": 2})  # seed 2 is not cached
+    assert not refused["fits"] and refused["fmax_mhz"] is None
+    assert "MULT18X18D: needs 292, LFE5U-85F has 156" in refused["message"]
+    assert refused["fit_problems"] == [{"resource": "mult18", "needed": 292, "available": 156}]
+
+
+def test_bad_input_is_named_before_any_tool(tmp_path, monkeypatch, capsys):
+    _no_tools(monkeypatch)
+    with pytest.raises(ValueError, match="Unknown device 'ecp5-12'"):
+        impl.implement("core", device="ecp5-12", op="add", latency=1, cache_dir=tmp_path)
+    top = MAX_LATENCY["add"]
+    with pytest.raises(ValueError, match=f"from 0 to {top}, not {top + 1}"):
+        impl.implement("core", op="add", latency=top + 1, cache_dir=tmp_path)
+    with pytest.raises(ValueError, match="S=4 must divide the horizon H=25"):
+        impl.implement("stage", horizon=25, stage_size=4, cache_dir=tmp_path)
+    with pytest.raises(ValueError, match="seeds must be an integer >= 1, not 0"):
+        impl.implement("core", op="add", seeds=0, cache_dir=tmp_path)
+    assert impl.check_request("core", "ecp5-um5g-85", 1, "mul", "max") == (ecp5.DEVICES["ecp5-um5g-85"],
+                                                                           MAX_LATENCY["mul"])
+    from host.cli import main
+    assert main(["implement", "--core", "add", "--latency", "fast"]) == 2
+    assert "'fast'" in capsys.readouterr().err
+    assert main(["implement", "--unit", "pipeline", "--horizon", "25", "--stage-size", "4"]) == 2
+    assert "must divide" in capsys.readouterr().err
+
+
+def test_fit_check_ooc_wrapper_and_log_reading():
+    problems = ecp5.fit_problems({"lut4": 90_000, "ff": 10, "mult18": 292, "alu54": 0, "dp16kd": 0, "lutram": 0},
+                                 "ecp5-85")
+    assert problems == [("lut4", 90_000, 83_640), ("mult18", 292, 156)]
+    message = ecp5.does_not_fit_message("quadrotor_rollout_dp", problems, "ecp5-85", "Yosys counts")
+    assert "LUT4: needs 90,000, LFE5U-85F has 83,640" in message and "MULT18X18D: needs 292" in message
+    assert ecp5.resources({"LUT4": 5, "CCU2C": 2, "TRELLIS_DPR16X4": 1, "TRELLIS_FF": 3, "PFUMX": 1})["lut4"] == 13
+    text = ("module m(clk, rst, a, y, v);\n  input clk;\n  wire clk;\n  input rst;\n  input [7:0] a;\n"
+            "  output [3:0] y;\n  output v;\nendmodule\n")
+    wrapped = impl.ooc_wrapper(text, "m", "ooc_m")
+    assert "always @(posedge clk) ooc_in_a <= a;" in wrapped and "ooc_in_rst <= rst" in wrapped
+    assert "assign y = ooc_out_y;" in wrapped and ".clk(clk)" in wrapped and "ooc_in_clk" not in wrapped
+    error, util = failure_from_log(["Info: Device utilisation:", "Info: \t      MULT18X18D:   292/  156   187%",
+                                    "ERROR: Unable to place cell 'x', no BELs remaining to implement cell type "
+                                    "'MULT18X18D'"])
+    assert util == {"MULT18X18D": (292, 156)} and error.startswith("ERROR: Unable to place")
+
+
+def test_xcup_clock_estimate():
+    assert xcup_fmax_estimate(0) == F_CAP_MHZ
+    assert xcup_fmax_estimate(15) == round(1000 / (T_FIXED_NS + 15 * T_LEVEL_NS), 1)
+    assert xcup_fmax_estimate(6) > xcup_fmax_estimate(15)
+    from host.commands.synth import clock_estimate
+    est = clock_estimate({"logic_levels": 15, "pipelines": 2, "stages": 5}, "array")
+    assert est["rollout_steps_per_cycle"] == 10 and est["rollout_steps_per_s"] == est["fmax_est_mhz"] * 1e7
+    assert clock_estimate({"logic_levels": 15}, "core")["rollout_steps_per_s"] is None
