@@ -75,15 +75,20 @@ def figure(rows, path):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from hw.fp import OPS
     fig, ax = plt.subplots(figsize=(6.4, 4.2))
-    for op in dict.fromkeys(r["op"] for r in rows):
+    present = {r["op"] for r in rows}
+    styles = dict(zip(OPS, (("o", "-"), ("s", "--"), ("^", "-"), ("v", "-"), ("D", "-"), ("x", ":"))))
+    for op in (o for o in OPS if o in present):  # add and sub coincide: sub dashed over add
         pts = [r for r in rows if r["op"] == op and r["fmax_mhz"] is not None]
         lat = [r["latency"] for r in pts]
         med = [r["fmax_mhz"] for r in pts]
         err = [[m - r["fmax_min_mhz"] for m, r in zip(med, pts)], [r["fmax_best_mhz"] - m for m, r in zip(med, pts)]]
-        ax.errorbar(lat, med, yerr=err, marker="o", capsize=3, label=op)
+        marker, line = styles.get(op, ("o", "-"))
+        ax.errorbar(lat, med, yerr=err, marker=marker, linestyle=line, capsize=3, label=op)
     device = rows[0]["device"] if rows else ""
     ax.set_xlabel("core latency (cycles)")
+    ax.xaxis.get_major_locator().set_params(integer=True)
     ax.set_ylabel("fmax (MHz), placed and routed")
     ax.set_title(f"binary32 cores on {device} (nextpnr-ecp5, median of {rows[0]['seeds'] if rows else 0} seeds)")
     ax.grid(True, alpha=0.3)
