@@ -12,9 +12,10 @@ clock from the deepest register-to-register path's LUT count (:mod:`.depth`)::
   is our assumption for speed grade -2, typical of a routed LUT-to-LUT hop in Vivado reports.
 * ``T_FIXED`` = 0.50 ns: clock-to-out of the launching flip-flop, setup of the capturing one and
   clock uncertainty (assumed, same caveat).
-* ``F_CAP`` = 775 MHz: DS923 (v1.20, speed grade -2, VCCINT = 0.85 V) gives 775 MHz as the
-  maximum frequency of a global clock tree (BUFG) and of a DSP48E2 with all registers used; no
-  estimate goes above it.
+* ``F_CAP`` = 775 MHz: DS923 (v1.20, 2024-08-09, table "DSP48 Slice Switching Characteristics",
+  speed grade -2 at VCCINT = 0.85 V) gives ``FMAX`` = 775 MHz for a DSP48E2 with all registers used
+  (the same figure the Kintex/Artix UltraScale+ sheets DS922/DS931 give for a global clock tree,
+  BUFG, at -2); no estimate goes above it.
 
 Carry chains (``CARRY4`` / ``CARRY8``) and multiplexers on the path are not counted: for the float
 adder, whose paths hold long carry chains, the estimate is optimistic. Treat it as a coarse number
