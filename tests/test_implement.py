@@ -60,6 +60,7 @@ def test_core_placed_routed_then_cached(tmp_path, monkeypatch, capsys):
     assert not refused["fits"] and refused["fmax_mhz"] is None
     assert "MULT18X18D: needs 292, LFE5U-85F has 156" in refused["message"]
     assert refused["fit_problems"] == [{"resource": "mult18", "needed": 292, "available": 156}]
+    assert all(key in refused for key in JSON_KEYS) and refused["lut4"] == first["yosys"]["lut4"]
 
 
 def test_bad_input_is_named_before_any_tool(tmp_path, monkeypatch, capsys):

@@ -179,7 +179,10 @@ def _progress(message):
 def _not_fitting(name, device, problems, source, start, extra):
     message = ecp5.does_not_fit_message(name, problems, device, source)
     _progress(message)
+    counts = extra.get("yosys", {})  # the pre-placement counts stand in for the placed ones
     return {"unit_top": name, "device": device.name, "part": device.part, "fits": False, "message": message,
+            **counts, **(ecp5.percentages(counts, device) if counts else {}), "counts_from": "yosys",
+            "critical_path": None,
             "fit_problems": [{"resource": k, "needed": n, "available": a} for k, n, a in problems],
             "fmax_mhz": None, "fmax_best_mhz": None, "seconds": round(time.monotonic() - start, 3), **extra}
 
@@ -197,7 +200,8 @@ def implement_design(files, top, device="ecp5-85", seeds=3, freq_mhz=DEFAULT_FRE
         ``fmax_best_mhz``, ``fmax_by_seed``, ``target_mhz``, ``critical_path``, ``yosys`` (the
         pre-placement counts), ``pnr_seconds`` (per seed, of the run that produced it),
         ``synth_seconds``, ``cached``, ``seconds`` (this call), ``rollout_steps_per_cycle`` and
-        ``rollout_steps_per_s``, ``tool``; when it does not: ``message`` and ``fit_problems``.
+        ``rollout_steps_per_s``, ``tool``; when it does not: ``message``, ``fit_problems`` and the Yosys
+        counts in place of the placed ones (``counts_from`` = ``"yosys"``), fmax ``None``.
     """
     start = time.monotonic()
     device = ecp5.get_device(device)
