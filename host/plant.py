@@ -13,9 +13,11 @@ sub-steps per 0.02 s control period), the quaternion renormalised after every RK
 command clipped to the actuator limits. The controller's model is explicit Euler at 0.02 s in
 float32; the gap between the two is the modelling error any real controller faces.
 
-Optional model mismatch (:class:`PlantConfig` ``mass_scale``, ``inertia_scale``) and disturbances (a
-constant world-frame force and a random world-frame force, drawn once per control period by
-:meth:`Plant.draw_force` from its own seeded generator) are off by default.
+Optional model mismatch (:class:`PlantConfig` ``mass_scale``, ``inertia_scale``, ``thrust_scale``),
+disturbances (a constant world-frame force and a random world-frame force, drawn once per control
+period by :meth:`Plant.draw_force` from its own seeded generator) and state-measurement noise
+(:meth:`Plant.measure`, another seeded generator) are off by default. They change the simulated
+vehicle only; the controller's model stays :class:`QuadrotorParams`.
 """
 
 import math
@@ -47,7 +49,14 @@ class PlantConfig:
     force_n : constant world-frame disturbance force (N).
     random_force_std_n : standard deviation (N, per axis) of a random world-frame force, drawn by
         :meth:`Plant.draw_force` (once per control period) and held constant in between.
-    disturbance_seed : seed of the random force's own generator (independent of the MPPI sampler).
+    disturbance_seed : seed of the random force's and the measurement noise's generators (two
+        independent streams, both independent of the MPPI sampler).
+    thrust_scale : true rotor thrust constant / model one (1 = none): the collective thrust and the
+        roll and pitch torques (rotor thrust differences times the arm) act ``thrust_scale`` times
+        the clipped command; the yaw torque (rotor drag) is unchanged.
+    measurement_noise : standard deviations of the Gaussian noise :meth:`Plant.measure` adds to the
+        state the controller sees, per group: (position m, velocity m/s, quaternion component,
+        body rate rad/s); the noisy quaternion is renormalised.
     """
 
     substep_s: float = 0.001
@@ -56,6 +65,12 @@ class PlantConfig:
     force_n: tuple = (0.0, 0.0, 0.0)
     random_force_std_n: float = 0.0
     disturbance_seed: int = 0
+    thrust_scale: float = 1.0
+    measurement_noise: tuple = (0.0, 0.0, 0.0, 0.0)
+
+
+#: State indices of the groups of :attr:`PlantConfig.measurement_noise`.
+_NOISE_GROUPS = (slice(0, 3), slice(3, 6), slice(6, 10), slice(10, 13))
 
 
 def rigid_body_derivative(x, u, mass_kg, inertia_kg_m2, gravity_m_s2, force_n):
@@ -100,7 +115,13 @@ class Plant:
         self._inertia = tuple(self.inertia_kg_m2.tolist())
         self.u_min = np.asarray(vehicle.u_min, dtype=float)
         self.u_max = np.asarray(vehicle.u_max, dtype=float)
+        if len(config.measurement_noise) != 4 or not all(s >= 0 for s in config.measurement_noise):
+            raise ValueError(f"plant measurement_noise must be 4 values >= 0, not {config.measurement_noise!r}")
+        if not config.thrust_scale > 0:
+            raise ValueError(f"plant thrust_scale must be > 0, not {config.thrust_scale!r}")
+        self._actuation = np.array([config.thrust_scale, config.thrust_scale, config.thrust_scale, 1.0])
         self._rng = np.random.default_rng(config.disturbance_seed)
+        self._noise_rng = np.random.default_rng([config.disturbance_seed, 1])
 
     def substeps(self, duration_s):
         """Number of sub-steps in ``duration_s``; ``ValueError`` if it is not a whole number of them."""
@@ -116,6 +137,20 @@ class Plant:
         if self.config.random_force_std_n > 0:
             force = force + self._rng.normal(0.0, self.config.random_force_std_n, 3)
         return force
+
+    def measure(self, x):
+        """The state the controller sees: ``x`` (13,) plus the configured measurement noise, float64.
+
+        Without noise, ``x`` itself (no draw, so the noise generator never shifts a noiseless flight).
+        """
+        x = np.asarray(x, dtype=float)
+        if not any(self.config.measurement_noise):
+            return x
+        noise = np.concatenate([self._noise_rng.normal(0.0, std, sl.stop - sl.start)
+                                for std, sl in zip(self.config.measurement_noise, _NOISE_GROUPS)])
+        y = x + noise
+        y[6:10] /= np.linalg.norm(y[6:10])
+        return y
 
     def rk4_step(self, x, u, dt_s, force_n=(0.0, 0.0, 0.0)):
         """One RK4 step of ``dt_s`` (x and u: sequences of floats, u already clipped); returns a list.
@@ -133,14 +168,15 @@ class Plant:
         return x
 
     def hold(self, x, u_cmd, duration_s, force_n=None, positions=None):
-        """Apply ``u_cmd`` (clipped to the actuator limits) for ``duration_s``; returns the new state (13,).
+        """Apply ``u_cmd`` (clipped to the actuator limits, then scaled by ``thrust_scale``) for
+        ``duration_s``; returns the new state (13,).
 
         ``force_n``: the disturbance force (3,) N over this interval (default: the constant
         ``config.force_n``; use :meth:`draw_force` once per control period for the random part).
         ``positions``, if a list, receives the position (3 floats) after every sub-step (for collision
         checks between control instants).
         """
-        u = np.clip(np.asarray(u_cmd, dtype=float), self.u_min, self.u_max).tolist()
+        u = (np.clip(np.asarray(u_cmd, dtype=float), self.u_min, self.u_max) * self._actuation).tolist()
         x = np.asarray(x, dtype=float).tolist()
         force = list(self.config.force_n if force_n is None else np.asarray(force_n, dtype=float).tolist())
         dt_s = self.config.substep_s

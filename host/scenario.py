@@ -65,7 +65,10 @@ FIELDS = {
     "plant.inertia_scale": ("float", 1.0, "pos", "true inertia / model inertia"),
     "plant.force_n": ("floats3", (0.0, 0.0, 0.0), None, "constant world-frame disturbance (N)"),
     "plant.random_force_std_n": ("float", 0.0, "nonneg", "random force std per axis, per control period (N)"),
-    "plant.disturbance_seed": ("int", 0, "nonneg", "seed of the random force"),
+    "plant.disturbance_seed": ("int", 0, "nonneg", "seed of the random force and the measurement noise"),
+    "plant.thrust_scale": ("float", 1.0, "pos", "true rotor thrust constant / model one (thrust, roll/pitch torque)"),
+    "plant.measurement_noise": ("each4", 0.0, "nonneg",
+                                "state-measurement noise std (position m, velocity m/s, quaternion, rates rad/s)"),
 }
 
 
@@ -198,7 +201,9 @@ class Scenario:
         return PlantConfig(substep_s=self["plant.substep_s"], mass_scale=self["plant.mass_scale"],
                            inertia_scale=self["plant.inertia_scale"], force_n=self["plant.force_n"],
                            random_force_std_n=self["plant.random_force_std_n"],
-                           disturbance_seed=self["plant.disturbance_seed"])
+                           disturbance_seed=self["plant.disturbance_seed"],
+                           thrust_scale=self["plant.thrust_scale"],
+                           measurement_noise=self["plant.measurement_noise"])
 
     def check_engine(self, cfg):
         """``ValueError`` naming the field if the engine's array cannot run this scenario."""
