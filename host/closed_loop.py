@@ -103,7 +103,7 @@ def fly(scenario, engine, vehicle=QuadrotorParams(), progress=True, label=None):
     start = time.perf_counter()
     bar = tqdm(total=steps, desc=label or scenario.name, unit="step", disable=not progress, leave=False)
     for k in range(steps):
-        info = controller.step(x.astype(np.float32))
+        info = controller.step(plant.measure(x).astype(np.float32))   # the state as measured
         commands.append(info.command)
         j_stats.append((info.j_min, info.j_max, info.j_mean))
         nonfinite.append(info.nonfinite)
