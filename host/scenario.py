@@ -67,7 +67,7 @@ FIELDS = {
     "plant.random_force_std_n": ("float", 0.0, "nonneg", "random force std per axis, per control period (N)"),
     "plant.disturbance_seed": ("int", 0, "nonneg", "seed of the random force and the measurement noise"),
     "plant.thrust_scale": ("float", 1.0, "pos", "true rotor thrust constant / model one (thrust, roll/pitch torque)"),
-    "plant.measurement_noise": ("each4", 0.0, "nonneg",
+    "plant.measurement_noise": ("each4", (0.0, 0.0, 0.0, 0.0), "nonneg",
                                 "state-measurement noise std (position m, velocity m/s, quaternion, rates rad/s)"),
 }
 
