@@ -89,7 +89,10 @@ def parse_grid(items):
         _check_key(key, "--grid")
         if key in grid:
             raise ValueError(f"--grid {key}: given twice")
-        grid[key] = [parse_overrides([f"{key}={v}"])[key] for v in values]
+        try:
+            grid[key] = [parse_overrides([f"{key}={v}"])[key] for v in values]
+        except ValueError as error:
+            raise ValueError(f"--grid {item!r}: {error}") from None
     return grid
 
 
