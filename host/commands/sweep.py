@@ -46,7 +46,8 @@ def run(args):
         raise ValueError(f"--seeds must be >= 1, not {args.seeds}")
     runs = expand_runs(args.scenarios, range(1, args.seeds + 1), grid=parse_grid(args.grid),
                        overrides=parse_overrides(args.overrides), randomize=args.randomize, engine=args.engine)
-    with open_client(workers=args.workers, scheduler=args.scheduler, memory_limit=args.worker_memory) as (client, executor):
+    with open_client(workers=args.workers, scheduler=args.scheduler,
+                     memory_limit=args.worker_memory) as (client, executor):
         done = run_campaign(runs, args.out, client, engine=args.engine, progress=not args.quiet)
     cells = write_summary(args.out, executor, campaign={
         "command": ["mppi-accel", "sweep", *args.scenarios, "--seeds", str(args.seeds),

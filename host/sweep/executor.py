@@ -1,8 +1,8 @@
 """Fan a campaign's runs out on ``dask.distributed`` and keep every result on disk as it arrives.
 
 :func:`open_client` gives a client on a new :class:`distributed.LocalCluster` (W worker processes,
-one thread each, a memory limit each, no dashboard) or on an existing scheduler (``tcp://host:port``,
-a short connect timeout, so a wrong address fails in seconds). :func:`run_campaign` skips the runs
+one thread each, a memory limit each, the dashboard on a free port) or on an existing scheduler
+(``tcp://host:port``, a short connect timeout, so a wrong address fails in seconds). :func:`run_campaign` skips the runs
 whose ``OUT/runs/<run_id>.json`` exists, builds each RTL shape once in this process (the workers
 then find the simulator build up to date), submits the rest with one retry each, and as each
 finishes writes its record atomically (a temporary file renamed over the final name, so an
@@ -73,7 +73,7 @@ def open_client(workers=2, scheduler=None, memory_limit="4GiB", connect_timeout_
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
         raise ValueError(f"--workers must be a positive integer, not {workers!r}")
     with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, memory_limit=memory_limit,
-                      dashboard_address=None) as cluster, Client(cluster) as client:
+                      dashboard_address=":0") as cluster, Client(cluster) as client:
         yield client, {"kind": "LocalCluster", "workers": workers, "threads_per_worker": 1,
                        "memory_limit": memory_limit}
 
