@@ -65,6 +65,19 @@ def test_small_sweep_summary_matches_run_files(client, tmp_path):
     assert np.linalg.norm(flight.states[-1, :3] - scenario["target"]) == first["metrics"]["final_error_m"]
 
 
+def test_sweep_command_on_an_existing_scheduler(client, tmp_path, capsys):
+    address = client.scheduler.address
+    argv = ["sweep", "reach", "--out", str(tmp_path), "--seeds", "2", "--set", "duration_s=0.5",
+            "--grid", "rollouts=8,16", "--scheduler", address, "--quiet"]
+    assert main(argv) == 0
+    assert "4 runs executed (0 failed), 0 already done" in capsys.readouterr().out
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["executor"] == {"kind": "scheduler", "address": address, "workers": 2}
+    assert [(c["N"], c["runs"]) for c in summary["cells"]] == [(8, 2), (16, 2)]
+    assert len(_files(tmp_path / "runs")) == 4
+    assert main(argv) == 0 and "0 runs executed (0 failed), 4 already done" in capsys.readouterr().out
+
+
 def test_interrupted_sweep_resumes_without_rerunning(client, tmp_path):
     """Kill a running ``mppi-accel sweep`` after its first run file; the rerun runs only the rest."""
     command = [sys.executable, "-m", "host.cli", "sweep", "reach", "--out", str(tmp_path), "--seeds", "8",
