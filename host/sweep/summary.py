@@ -122,20 +122,21 @@ def plot_success(cells, path):
     import matplotlib.pyplot as plt
     lines = {}
     for c in cells:
-        lines.setdefault(cell_label(c, with_rollouts=False), []).append((c["N"], c["success_rate"] or 0.0))
-    fig, ax = plt.subplots(figsize=(7, 4.2))
-    for label, points in lines.items():
+        lines.setdefault(cell_label(c, with_rollouts=False).replace("plant.", ""), []).append((c["N"], c["success_rate"] or 0.0))
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    for i, (label, points) in enumerate(lines.items()):
         n, rate = zip(*sorted(points))
-        ax.plot(n, [100 * r for r in rate], marker="o", label=label)
+        ax.plot(n, [100 * r for r in rate], marker="os^vDP"[i % 6], linestyle=("-", "--", ":")[i // 6 % 3],
+                alpha=0.85, label=label)
     ax.set_xscale("log")
     ax.set_xlabel("rollouts N")
     ax.set_ylabel("success rate (%)")
     ax.set_ylim(-3, 103)
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=7, loc="lower right")
+    ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.2), ncol=1)
     ax.set_title("success: no collision, final error <= 2 cm, settled by 5 s", fontsize=9)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=110, bbox_inches="tight")
     plt.close(fig)
     return Path(path)
 
