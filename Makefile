@@ -5,7 +5,7 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 PYTEST_ARGS ?=
 
-.PHONY: test demo verilog synth bench soak iverilog clean
+.PHONY: test demo verilog synth bench soak sweep iverilog clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -55,6 +55,10 @@ bench: $(STAMP)
 ## soak: >= 10 million random pairs per float op on Verilator (not part of make test)
 soak: $(STAMP)
 	$(BIN)/python bench/soak_fp.py
+
+## sweep: the Monte-Carlo campaign (docs/figures/sweep.sh; SEEDS=20 VSEEDS=3 WORKERS=1 by default, resumable)
+sweep: $(STAMP) iverilog
+	BIN=$(BIN) sh docs/figures/sweep.sh
 
 clean:
 	rm -rf build
