@@ -134,6 +134,8 @@ def test_grid_values_parse_like_set_values():
     assert grid == {"rollouts": [50, 100], "target": [[0.1, 0.2, 0.3], [0.4, 0.5, 0.6]],
                     "sampling": ["paper", "standard"]}
     assert len(expand_runs(["reach"], [1, 2, 3], grid=grid)) == 2 * 2 * 2 * 3
+    with pytest.raises(ValueError, match="rollouts given both in --grid and --set"):
+        expand_runs(["reach"], [1], grid=grid, overrides={"rollouts": 10})
 
 
 @pytest.mark.parametrize("argv, message", [

@@ -53,7 +53,7 @@ def run(args):
         "command": ["mppi-accel", "sweep", *args.scenarios, "--seeds", str(args.seeds),
                     *(f"--grid={g}" for g in args.grid), *(f"--set={s}" for s in args.overrides),
                     *(f"--randomize={r}" for r in args.randomize), "--engine", args.engine],
-        **{k: v for k, v in done.items()}})
+        **done})
     print(summary_markdown(cells), end="")
     print(f"{done['executed']} runs executed ({len(done['failed'])} failed), {done['skipped']} already done, "
           f"in {done['wall_time_s']:.1f} s on {executor['workers']} workers ({executor['kind']}); "

@@ -123,8 +123,9 @@ def expand_runs(scenarios, seeds, grid=None, overrides=None, randomize=(), engin
     overrides = dict(overrides or {})
     for key in overrides:
         _check_key(key, "--set")
-    for key in set(grid) & set(overrides):
-        raise ValueError(f"{key} given both in --grid and --set")
+    both = sorted(set(grid) & set(overrides))
+    if both:
+        raise ValueError(f"{', '.join(both)} given both in --grid and --set")
     randomize = tuple(sorted(set(randomize)))
     for what in randomize:
         if what not in RANDOMIZABLE:
