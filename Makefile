@@ -5,7 +5,7 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 PYTEST_ARGS ?=
 
-.PHONY: test demo verilog synth implement bench soak noise-stats iverilog clean
+.PHONY: test demo verilog synth implement bench soak noise-stats sweep iverilog clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -77,6 +77,10 @@ noise-stats: $(STAMP)
 	$(BIN)/python bench/noise_stats.py
 	$(BIN)/python bench/noise_stats.py --rtl 1000000
 	$(BIN)/python bench/noise_stats.py --synth
+
+## sweep: the Monte-Carlo campaign (docs/figures/sweep.sh; SEEDS=20 VSEEDS=3 WORKERS=1 by default, resumable)
+sweep: $(STAMP) iverilog
+	BIN=$(BIN) sh docs/figures/sweep.sh
 
 clean:
 	rm -rf build
