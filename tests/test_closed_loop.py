@@ -48,7 +48,8 @@ def test_non_default_vehicle_flies_identically_on_rtl(record_property):
     cfg = replace(scenario.array_config(), vehicle=HEAVY)
     flights = {}
     with open_engine("golden", cfg) as golden, open_engine("verilator", cfg) as rtl:
-        assert all(name.startswith(("fp32_", cfg.model_tag, f"mppi_array_{cfg.tag}")) for name in rtl.design.library.texts)
+        assert all(name.startswith(("fp32_", cfg.model_tag, f"mppi_array_{cfg.tag}", f"mppi_axi_{cfg.tag}"))
+                   for name in rtl.design.library.texts)
         assert rtl.design.top == "mppi_array_p1_h3_s3_n8_quadrotor_v83cccdd0"
         u = np.random.default_rng(2).normal(8.0, 2.0, (8, 3, 4)).astype(np.float32)
         x0, params = hover_state().astype(np.float32), scenario.cost_params(HEAVY)

@@ -70,7 +70,7 @@ def test_bad_input_is_named_before_any_tool(tmp_path, monkeypatch, capsys):
     top = MAX_LATENCY["add"]
     with pytest.raises(ValueError, match=f"from 0 to {top}, not {top + 1}"):
         impl.implement("core", op="add", latency=top + 1, cache_dir=tmp_path)
-    with pytest.raises(ValueError, match="S=4 must divide the horizon H=25"):
+    with pytest.raises(ValueError, match="stage_size 4 must divide horizon 25"):
         impl.implement("stage", horizon=25, stage_size=4, cache_dir=tmp_path)
     with pytest.raises(ValueError, match="seeds must be an integer >= 1, not 0"):
         impl.implement("core", op="add", seeds=0, cache_dir=tmp_path)
