@@ -348,6 +348,7 @@ def test_soak_plan_spreads_pairs_over_every_latency():
         assert [latency for latency, _ in mine] == list(range(MAX_LATENCY[op] + 1))
         assert sum(n for _, n in mine) == 1_000_003 and max(n for _, n in mine) - min(n for _, n in mine) <= 1
     assert sim.soak.plan(["lt"], 2, [2, 0, 0, 1]) == [("lt", 0, 1), ("lt", 1, 1)]
-    for args, named in [((["div"], 10), "'div'"), ((["lt"], 10, [3]), "not 3"), ((["add"], 0), "not 0")]:
+    above = MAX_LATENCY["lt"] + 1
+    for args, named in [((["div"], 10), "'div'"), ((["lt"], 10, [above]), f"not {above}"), ((["add"], 0), "not 0")]:
         with pytest.raises(ValueError, match=named):
             sim.soak.plan(*args)
