@@ -83,6 +83,25 @@ def schedule(graph, latencies):
     return ready, start, settle
 
 
+
+def nan_guarded_outputs(graph):
+    """``(group, k)`` of every output that may carry a non-canonical NaN and so gets the NaN guard
+    (NaN constants are emitted canonical instead)."""
+    noncanonical = may_carry_noncanonical_nan(graph)
+    return tuple((g, k) for g, idx in graph.outputs.items() for k, i in enumerate(idx)
+                 if noncanonical[i] and graph.nodes[i].op != "const")
+
+
+def datapath_members(graph):
+    """Ports of a compiled datapath (spatial or folded): one ``ArrayLayout(32, n)`` per input and
+    output group, named after it, plus ``i_valid`` / ``o_valid``."""
+    members = {g: In(data.ArrayLayout(32, len(idx))) for g, idx in graph.inputs.items()}
+    members["i_valid"] = In(1)
+    members.update({g: Out(data.ArrayLayout(32, len(idx))) for g, idx in graph.outputs.items()})
+    members["o_valid"] = Out(1)
+    return members
+
+
 class Datapath(wiring.Component):
     """A traced graph as a pipelined datapath.
 
@@ -117,15 +136,9 @@ class Datapath(wiring.Component):
         self.latency = max(out_ready, default=0)
         self.static_settle_cycles = settle
         self._taps = self._plan_delays()
-        noncanonical = may_carry_noncanonical_nan(graph)
-        self.nan_guarded_outputs = tuple((g, k) for g, idx in graph.outputs.items() for k, i in enumerate(idx)
-                                         if noncanonical[i] and graph.nodes[i].op != "const")
+        self.nan_guarded_outputs = nan_guarded_outputs(graph)
         self.balance_bits = sum((depth) * (1 if graph.nodes[p].is_bool else 32) for p, depth in self._taps.items())
-        members = {g: In(data.ArrayLayout(32, len(idx))) for g, idx in graph.inputs.items()}
-        members["i_valid"] = In(1)
-        members.update({g: Out(data.ArrayLayout(32, len(idx))) for g, idx in graph.outputs.items()})
-        members["o_valid"] = Out(1)
-        super().__init__(members)
+        super().__init__(datapath_members(graph))
 
     def _needed(self):
         """(producer, cycle) pairs: every operand read and every output, at the cycle it is read."""

@@ -36,13 +36,12 @@ of one) gets a combinational NaN guard; a NaN constant on an output becomes the 
 """
 
 from amaranth.hdl import Cat, Const, Module, Mux, Signal, Value
-from amaranth.lib import data, wiring
-from amaranth.lib.wiring import In, Out
+from amaranth.lib import wiring
 
 from hw.fp import is_nan_bits, make_core, resolve_latency
 from hw.fp.float32 import CANONICAL_NAN, unpack
 
-from .compile import may_carry_noncanonical_nan
+from .compile import datapath_members, nan_guarded_outputs
 from .graph import CORE_OPS, INT_LATENCY
 from .modulo import UNIT_KINDS, modulo_schedule
 
@@ -98,14 +97,8 @@ class FoldedDatapath(wiring.Component):
         self.select_bits = s.ii * (sum(sel(len(srcs)) for srcs, _ in self._ports.values())
                                    + self.units_used["addsub"]                   # the sub flag
                                    + self.units_used["cmp"] * sel(len(self._cmp_ops())))
-        noncanonical = may_carry_noncanonical_nan(graph)
-        self.nan_guarded_outputs = tuple((g, k) for g, idx in graph.outputs.items() for k, i in enumerate(idx)
-                                         if noncanonical[i] and graph.nodes[i].op != "const")
-        members = {g: In(data.ArrayLayout(32, len(idx))) for g, idx in graph.inputs.items()}
-        members["i_valid"] = In(1)
-        members.update({g: Out(data.ArrayLayout(32, len(idx))) for g, idx in graph.outputs.items()})
-        members["o_valid"] = Out(1)
-        super().__init__(members)
+        self.nan_guarded_outputs = nan_guarded_outputs(graph)
+        super().__init__(datapath_members(graph))
 
     # -- planning (pure Python) ------------------------------------------------------------------
 
