@@ -102,6 +102,23 @@ def datapath_members(graph):
     return members
 
 
+
+def drive_outputs(m, datapath, read, guard):
+    """Drive every output port of a compiled datapath (spatial or folded) with ``read(node, cycle)``
+    at its latency: a NaN constant as the canonical NaN, a guarded output through
+    ``guard(value, group, k)`` (see :func:`nan_guarded_outputs`), the rest as they are."""
+    nodes, guarded = datapath.graph.nodes, set(datapath.nan_guarded_outputs)
+    for group, indices in datapath.graph.outputs.items():
+        port = getattr(datapath, group)
+        for k, i in enumerate(indices):
+            out = read(i, datapath.latency)
+            if nodes[i].op == "const" and not nodes[i].is_int and bool(is_nan_bits(nodes[i].value)):
+                out = Const(CANONICAL_NAN, 32)
+            elif (group, k) in guarded:
+                out = guard(out, group, k)
+            m.d.comb += port[k].eq(out)
+
+
 class Datapath(wiring.Component):
     """A traced graph as a pipelined datapath.
 
@@ -238,16 +255,7 @@ class Datapath(wiring.Component):
                 value[node.index] = args[0]
             else:
                 raise AssertionError(node.op)
-        guarded = set(self.nan_guarded_outputs)
-        for group, indices in self.graph.outputs.items():
-            port = getattr(self, group)
-            for k, i in enumerate(indices):
-                out = tap(i, self.latency)
-                if nodes[i].op == "const" and not nodes[i].is_int and bool(is_nan_bits(nodes[i].value)):
-                    out = Const(CANONICAL_NAN, 32)
-                elif (group, k) in guarded:
-                    out = self._nan_guard(m, out, f"{group}_{k}")
-                m.d.comb += port[k].eq(out)
+        drive_outputs(m, self, tap, lambda out, group, k: self._nan_guard(m, out, f"{group}_{k}"))
         valid = self.i_valid
         for stage in range(self.latency):
             reg = Signal(name=f"valid_d{stage + 1}")

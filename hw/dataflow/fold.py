@@ -38,10 +38,10 @@ of one) gets a combinational NaN guard; a NaN constant on an output becomes the 
 from amaranth.hdl import Cat, Const, Module, Mux, Signal, Value
 from amaranth.lib import wiring
 
-from hw.fp import is_nan_bits, make_core, resolve_latency
+from hw.fp import make_core, resolve_latency
 from hw.fp.float32 import CANONICAL_NAN, unpack
 
-from .compile import datapath_members, nan_guarded_outputs
+from .compile import datapath_members, drive_outputs, nan_guarded_outputs
 from .graph import CORE_OPS, INT_LATENCY
 from .modulo import UNIT_KINDS, modulo_schedule
 
@@ -266,16 +266,7 @@ class FoldedDatapath(wiring.Component):
             elif values:
                 sel = table(f"{kind}{u}_{'ab'[k]}_sel", (len(values) - 1).bit_length(), rows)
                 select(operand, sel, values)
-        guarded = set(self.nan_guarded_outputs)
-        for group, indices in self.graph.outputs.items():
-            port = getattr(self, group)
-            for k, i in enumerate(indices):
-                out = read(i, self.latency)
-                if nodes[i].op == "const" and not nodes[i].is_int and bool(is_nan_bits(nodes[i].value)):
-                    out = Const(CANONICAL_NAN, 32)
-                elif (group, k) in guarded:
-                    out = Mux(unpack(out).is_nan, CANONICAL_NAN, out)
-                m.d.comb += port[k].eq(out)
+        drive_outputs(m, self, read, lambda out, group, k: Mux(unpack(out).is_nan, CANONICAL_NAN, out))
         valid = self.i_valid
         for stage in range(self.latency):
             reg = Signal(name=f"valid_d{stage + 1}")
