@@ -43,14 +43,19 @@ class ArrayConfig:
         constants (so into the RTL) and flown by the host's plant. Only a model with a
         ``vehicle_type`` takes one; for the others (the double integrator, whose constants are fixed
         in its class) it must stay :data:`DEFAULT_VEHICLE`, and it means nothing.
+    fold : ``None`` (default: every stage a spatial datapath, one core per operation) or a
+        :class:`Fold` budget: the rollout and terminal datapaths are folded onto that many shared
+        units (:class:`hw.dataflow.FoldedDatapath`), and a stage accepts one rollout every ``S x II``
+        cycles (see :mod:`hw.rollout.timing`). Checked here against both stage graphs of the model.
 
     Raises
     ------
     ValueError
         A shape value is not a positive integer, S does not divide H, the model is unknown, or a
         non-default vehicle is given to a model without vehicle parameters.
+        A fold budget has 0 units of a kind the model's stages need.
     TypeError
-        The vehicle is not of the model's vehicle type.
+        The vehicle is not of the model's vehicle type, or ``fold`` is neither ``None`` nor a :class:`Fold`.
     """
 
     pipelines: int = 1
@@ -59,6 +64,7 @@ class ArrayConfig:
     max_rollouts: int = 256
     model: str = "quadrotor"
     vehicle: QuadrotorParams = DEFAULT_VEHICLE
+    fold: "Fold | None" = None
 
     def __post_init__(self):
         for name in ("pipelines", "horizon", "stage_size", "max_rollouts"):
@@ -75,6 +81,10 @@ class ArrayConfig:
         elif not isinstance(self.vehicle, vehicle_type):
             raise TypeError(f"ArrayConfig vehicle of model {self.model!r} must be a {vehicle_type.__name__}, "
                             f"not {type(self.vehicle).__name__}")
+        if self.fold is not None:
+            if not isinstance(self.fold, Fold):
+                raise TypeError(f"ArrayConfig fold must be None or a Fold, not {self.fold!r}")
+            self.fold.check_model(self.model)
 
     @property
     def stages(self):
@@ -96,10 +106,18 @@ class ArrayConfig:
         return f"{self.model}_v{vehicle_hash(self.vehicle)}"
 
     @property
+    def fold_tag(self):
+        """``""`` for a spatial array, ``_f<addsub>_<mul>_<cmp>`` (e.g. ``_f4_4_1``) for a folded one:
+        appended to :attr:`model_tag` in the module names (the folded datapaths, stages and pipelines
+        differ from the spatial ones) and to :attr:`tag`."""
+        return "" if self.fold is None else f"_{self.fold.tag}"
+
+    @property
     def tag(self):
         """Short deterministic name, e.g. ``p2_h6_s3_n64_quadrotor`` (``..._quadrotor_v3f2a9c1e`` for a
-        non-default vehicle, see :attr:`model_tag`)."""
-        return f"p{self.pipelines}_h{self.horizon}_s{self.stage_size}_n{self.max_rollouts}_{self.model_tag}"
+        non-default vehicle, see :attr:`model_tag`; ``..._quadrotor_f4_4_1`` folded, see :attr:`fold_tag`)."""
+        return (f"p{self.pipelines}_h{self.horizon}_s{self.stage_size}_n{self.max_rollouts}_{self.model_tag}"
+                f"{self.fold_tag}")
 
     def build_model(self):
         """The kernel this array computes: the model, built for this configuration's vehicle."""

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from amaranth.sim import Simulator
 
-from hw.config import ArrayConfig
+from hw.config import ArrayConfig, Fold
 from hw.kernel import DoubleIntegrator, ParamLayout, tree_sum
 from hw.kernel.golden import rollout_costs
 from hw.rollout import ERR_BUSY, ERR_OVERFLOW, ERR_START, ArrayDesign, assemble_array
@@ -61,6 +61,7 @@ class Host:
         self.dut = built.array
         self.n_addr = self.dut.n_addr
         self.transfers = []           # (index, cost bits), in transfer order
+        self.ticks = 0                # clock edges since the script began (one before it: Bench._main)
 
     async def cycle(self, we=0, addr=0, data=0, beat=None, start=0):
         """Present these inputs for one cycle (one rising edge), then clear them."""
@@ -73,6 +74,7 @@ class Host:
             ctx.set(dut.i_u.payload.as_value(), beat)
         ctx.set(dut.start, start)
         await ctx.tick()
+        self.ticks += 1
         for port in (dut.cfg_we, dut.i_u.valid, dut.start):
             ctx.set(port, 0)
 
@@ -431,6 +433,99 @@ def test_start_waits_for_parameters_to_settle():
     built = bench.built
     assert built.settle_cycles == 6
     assert seen["late"] == seen["early"] + built.settle_cycles
+
+
+# -- folded arrays -------------------------------------------------------------------------------
+
+# The protocol shape, folded on 4 addsub and 4 mul units: II = 6 (22 addsub ops / 4), a stage loop of
+# L = 84 cycles (latency 80 at the cores' maximum latencies, padded to a multiple of 6) holding 14
+# slots, so NMAX = 6 rollouts fill part of one group of each pipeline.
+FOLDED = ArrayConfig(pipelines=2, horizon=2, stage_size=2, max_rollouts=6, model="double_integrator",
+                     fold=Fold(addsub=4, mul=4, cmp=0))
+
+
+@pytest.fixture(scope="module")
+def folded_bench():
+    return Bench(MODEL, FOLDED)
+
+
+async def timed_batch(host, x0, u, p, idle=0, limit=2000):
+    """Load a batch, wait ``idle`` cycles, start it; returns its costs (rollout order), the alignment
+    wait the schedule predicts for this start (the datapaths' phase counts from reset: cycle c has
+    phase c mod ii) and the cycles from start to the last cost leaving a terminal stage (into its FIFO)."""
+    await host.load(x0, u, p)
+    for _ in range(idle):
+        await host.cycle()
+    mark = len(host.transfers)
+    start_cycle = host.ticks + 1                      # cycles since reset (Bench._main ticks once first)
+    await host.cycle(start=1)
+    assert host.get("busy"), f"start refused, error {host.get('error'):#x}"
+    terminal_valid = [pipe._terminal.o_cost.valid for pipe in host.dut._pipes]
+    last = None
+    for k in range(1, limit):
+        if any(host.ctx.get(v) for v in terminal_valid):
+            last = k
+        if host.get("done"):
+            break
+        await host.cycle()
+    else:
+        raise AssertionError(f"not done {limit} cycles after start")
+    ii = host.built.ii
+    return host.costs(mark, len(u)), (ii - 1 - (start_cycle + 1)) % ii, last
+
+
+def check_schedule_cycles(bench, cfg, cases):
+    """For each ``(n, idle)``: costs golden, and the cycles to the last cost exactly
+    :meth:`hw.rollout.timing.ArrayTiming.batch_cycles` at the predicted wait."""
+    seen = []
+
+    async def script(host):
+        for n, idle in cases:
+            x0, p = problem(MODEL, n + idle)
+            u = inputs(MODEL, cfg, n, n + idle)
+            costs, wait, last = await timed_batch(host, x0, u, p, idle)
+            check(costs, MODEL, x0, u, p)
+            assert host.get("error") == 0
+            seen.append((n, wait, last))
+    bench.run(script)
+    timing = bench.built.timing
+    for n, wait, last in seen:
+        assert last == timing.batch_cycles(n, wait), f"N = {n}, wait {wait}: {last} cycles, formula " \
+                                                      f"{timing.batch_cycles(n, wait)}"
+    return seen
+
+
+def test_schedule_cycles_formula_spatial(bench):
+    """The spatial schedule: the cycle of the last cost is the formula's, N = 1, 3, NMAX."""
+    seen = check_schedule_cycles(bench, CFG, [(1, 0), (3, 0), (NMAX, 0)])
+    assert {wait for _, wait, _ in seen} == {0}
+
+
+def test_folded_schedule_cycles_formula(folded_bench):
+    """Folded: starts on different phases (idle cycles before start) wait 0 .. ii-1 cycles for the
+    datapaths' phase, and the last cost comes exactly when the formula says, for N = 1, 5, NMAX."""
+    built = folded_bench.built
+    assert (built.ii, built.loop_cycles, built.timing.slots) == (6, 84, 14)
+    seen = check_schedule_cycles(folded_bench, FOLDED, [(1, 0), (5, 1), (FOLDED.max_rollouts, 3), (2, 2)])
+    assert len({wait for _, wait, _ in seen}) >= 3
+
+
+def test_folded_back_pressure_and_refusals(folded_bench):
+    """A folded array under the same protocol: back-pressure (ready 30 %), a start while busy and a
+    write while busy refused; consecutive batches golden."""
+    x0, p = problem(MODEL, 20)
+    u = inputs(MODEL, FOLDED, FOLDED.max_rollouts, 20)
+
+    async def script(host):
+        async def poke(host):
+            await host.cycle(start=1)
+            await _poke_x0(host)
+        costs, _ = await host.batch(x0, u, p, poke=poke)
+        check(costs, MODEL, x0, u, p)
+        assert host.get("error") == ERR_START | ERR_BUSY
+        costs, _ = await host.batch(-x0, u[:3], p)
+        check(costs, MODEL, -x0, u[:3], p)
+    folded_bench.run(script, ready_probability=0.3, seed=3)
 
 
 # -- widths ---------------------------------------------------------------------------------------

@@ -59,6 +59,9 @@ class FoldedDatapath(wiring.Component):
     latencies : dict, optional
         Core latency per op (``hw.fp`` defaults for the rest); ops sharing a unit need one latency.
     core_factory : callable ``(op, latency) -> component``, optional (default :func:`hw.fp.make_core`).
+    ii : int, optional
+        The initiation interval, at least the resource bound (default: the bound); see
+        :func:`~hw.dataflow.modulo.modulo_schedule`.
 
     Attributes
     ----------
@@ -75,14 +78,14 @@ class FoldedDatapath(wiring.Component):
     static_settle_cycles : 0; static inputs must stay constant while any set is in flight.
     """
 
-    def __init__(self, graph, budget, latencies=None, core_factory=None):
+    def __init__(self, graph, budget, latencies=None, core_factory=None, ii=None):
         self.graph = graph
         latencies = dict(latencies or {})
         self.latencies = {op: resolve_latency(op, latencies.pop(op, None)) for op in CORE_OPS}
         if latencies:
             raise ValueError(f"Unknown operations in latencies: {sorted(latencies)!r}")
         self._core_factory = core_factory or make_core
-        self.schedule = s = modulo_schedule(graph, budget, self.latencies)
+        self.schedule = s = modulo_schedule(graph, budget, self.latencies, ii)
         self.ii, self.ii_bound, self.latency, self.interleave = s.ii, s.ii_bound, s.latency, s.interleave
         self.static_settle_cycles = 0
         self._reads = self._plan_reads()

@@ -130,15 +130,21 @@ def _unit_latencies(latencies, budget):
     return result
 
 
-def modulo_schedule(graph, budget, latencies):
+def modulo_schedule(graph, budget, latencies, ii=None):
     """Schedule ``graph`` on ``budget`` (see :func:`check_budget`); ``latencies``: op -> core latency.
 
     Every core op is placed, in topological order, at the earliest cycle at or after its operands
-    are ready whose reservation-table row still has a free unit of its kind.
+    are ready whose reservation-table row still has a free unit of its kind. ``ii``: the initiation
+    interval to schedule for, at least the resource bound (the default); a larger one has more rows,
+    so every op still finds one (the array folds its terminal stage at the rollout stage's II).
     """
     budget = check_budget(budget, graph)
     unit_latency = _unit_latencies(latencies, budget)
-    ii = ii_bound(graph, budget)
+    bound = ii_bound(graph, budget)
+    if ii is None:
+        ii = bound
+    elif isinstance(ii, bool) or not isinstance(ii, int) or ii < bound:
+        raise ValueError(f"Initiation interval must be an integer >= the resource bound {bound}, not {ii!r}")
     table = {kind: [[None] * units for _ in range(ii)] for kind, units in budget.items()}
     issue, unit, ready = [], [], []
     for node in graph.nodes:
@@ -165,5 +171,5 @@ def modulo_schedule(graph, budget, latencies):
         issue[-1], unit[-1] = cycle, (kind, column)
         ready.append(cycle + unit_latency[kind])
     outs = [ready[i] for idx in graph.outputs.values() for i in idx if ready[i] is not None]
-    return ModuloSchedule(ii=ii, ii_bound=ii, budget=budget, unit_latency=unit_latency, issue=tuple(issue),
+    return ModuloSchedule(ii=ii, ii_bound=bound, budget=budget, unit_latency=unit_latency, issue=tuple(issue),
                           unit=tuple(unit), ready=tuple(ready), latency=max(outs, default=0))

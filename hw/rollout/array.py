@@ -26,7 +26,9 @@ rises at once (so the host cannot change anything meanwhile), and the schedule b
 parameters have settled, at most ``settle_cycles`` cycles later. With ``settle_cycles == 0`` (the
 quadrotor and the double integrator) nothing waits.
 
-Static schedule (:mod:`.scheduler`): one phase (r in 0..L-1, s in 0..S-1) for every stage. Costs land
+Static schedule (:mod:`.scheduler`): one phase (r in 0..L-1, s in 0..S-1) for every stage (folded
+arrays: every ii-th cycle a slot, and a start waits up to ii - 1 cycles for the datapaths' phase,
+see :mod:`.timing`). Costs land
 in per-pipeline FIFOs that hold a whole batch, so back-pressure on ``o_cost`` never loses or
 duplicates one (:mod:`.arbiter`).
 
@@ -67,6 +69,7 @@ class RolloutArray(wiring.Component):
     nx, nu, n_params : model sizes.   loop_cycles : L, the stage recirculation period.
     rollouts_per_pipeline : R.
     settle_cycles : cycles the parameters need after a write before a batch may begin.
+    ii : the datapaths' initiation interval (1: spatial; folded, see :mod:`.timing`).
 
     Raises
     ------
@@ -74,7 +77,7 @@ class RolloutArray(wiring.Component):
         If NMAX does not fit the 16-bit index of ``o_cost`` or the registers the 8-bit ``cfg_addr``.
     """
 
-    def __init__(self, cfg, pipelines, nx, nu, n_params, loop_cycles, rollouts_per_pipeline, settle_cycles=0):
+    def __init__(self, cfg, pipelines, nx, nu, n_params, loop_cycles, rollouts_per_pipeline, settle_cycles=0, ii=1):
         check_widths(cfg, nx, n_params)
         if len(pipelines) != cfg.pipelines:
             raise ValueError(f"{len(pipelines)} pipelines given for an array of P = {cfg.pipelines}")
@@ -84,6 +87,7 @@ class RolloutArray(wiring.Component):
         self.loop_cycles = loop_cycles
         self.rpp = rollouts_per_pipeline
         self.settle_cycles = settle_cycles
+        self.ii = ii
         self.n_addr = nx + n_params
         self.idx_bits = index_bits(rollouts_per_pipeline)
         super().__init__({
@@ -98,7 +102,7 @@ class RolloutArray(wiring.Component):
         cfg, P, R = self.cfg, self.cfg.pipelines, self.rpp
         m.submodules.regs = regs = RegisterFile(self.nx, self.n_params, cfg.max_rollouts, self.settle_cycles)
         m.submodules.loader = loader = InputLoader(self.nu, cfg.horizon, P, R, cfg.max_rollouts)
-        m.submodules.scheduler = sched = Scheduler(P, cfg.stage_size, self.loop_cycles, R, cfg.max_rollouts)
+        m.submodules.scheduler = sched = Scheduler(P, cfg.stage_size, self.loop_cycles, R, cfg.max_rollouts, self.ii)
         m.submodules.arbiter = arbiter = CostArbiter(P, self.idx_bits, cfg.max_rollouts)
         for q, pipe in enumerate(self._pipes):
             m.submodules[f"pipeline{q}"] = pipe

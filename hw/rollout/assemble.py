@@ -8,8 +8,8 @@ the default hook builds every component in place, so ``amaranth.sim`` can run th
 
 from dataclasses import dataclass
 
-from hw.dataflow import Datapath
-from hw.fp import core_name, make_core
+from hw.dataflow import Datapath, FoldedDatapath, ii_bound
+from hw.fp import MAX_LATENCY, core_name, make_core
 from hw.kernel import trace_stages
 
 from .array import RolloutArray, check_widths
@@ -17,6 +17,7 @@ from .interfaces import index_bits
 from .pipeline import Pipeline
 from .stage import RolloutStage
 from .terminal import TerminalStage
+from .timing import ArrayTiming, loop_cycles
 
 __all__ = ["AssembledArray", "assemble_array", "inline"]
 
@@ -36,6 +37,14 @@ class AssembledArray:
     loop_cycles: int              # L: stage recirculation period
     rollouts_per_pipeline: int    # R
     settle_cycles: int            # cycles parameters need after a write (static subexpressions)
+    ii: int = 1                   # cycles between input sets of every datapath (1: spatial)
+
+    @property
+    def timing(self):
+        """The :class:`~.timing.ArrayTiming` of this array."""
+        cfg = self.array.cfg
+        return ArrayTiming(cfg.pipelines, cfg.horizon, cfg.stage_size, self.ii, self.rollout_latency,
+                           self.terminal_latency, self.settle_cycles)
 
 
 def assemble_array(cfg, model, latencies=None, instance=inline, name=None):
@@ -45,16 +54,31 @@ def assemble_array(cfg, model, latencies=None, instance=inline, name=None):
     makes a new one. ``name`` prefixes the module names (default ``model.name``; the emitter passes
     :attr:`hw.config.ArrayConfig.model_tag`, which carries the vehicle's hash). Widths are checked
     (:func:`~.array.check_widths`) before anything is built.
+
+    Folded (``cfg.fold`` a :class:`hw.config.Fold`): both datapaths are
+    :class:`~hw.dataflow.FoldedDatapath` on that budget, at one initiation interval (the larger of
+    their resource bounds, so their phases agree; see :mod:`.timing`). Their cores default to
+    :data:`hw.fp.MAX_LATENCY` (``latencies`` overrides per op): a folded design is built for the
+    clock, and interleaving several rollouts in the shared units hides the latency, which costs only
+    a longer loop, not throughput.
     """
     name = name or model.name
     check_widths(cfg, model.nx, model.params.size)
     rollout_graph, terminal_graph = trace_stages(model)
     core = lambda op, latency: instance(core_name(op, latency), lambda: make_core(op, latency))
+    fold = getattr(cfg, "fold", None)
+    if fold is None:
+        ii = 1
+        compile_graph = lambda graph: Datapath(graph, latencies, core_factory=core)
+    else:
+        ii = max(ii_bound(rollout_graph, fold.budget), ii_bound(terminal_graph, fold.budget))
+        folded_latencies = {**MAX_LATENCY, **(latencies or {})}
+        compile_graph = lambda graph: FoldedDatapath(graph, fold.budget, folded_latencies, core_factory=core, ii=ii)
 
     def datapaths(graph):
         """The first datapath (for its numbers) and a builder handing it out first, then fresh ones."""
-        first = [Datapath(graph, latencies, core_factory=core)]
-        return first[0], lambda: first.pop() if first else Datapath(graph, latencies, core_factory=core)
+        first = [compile_graph(graph)]
+        return first[0], lambda: first.pop() if first else compile_graph(graph)
 
     rollout_dp, make_rollout_dp = datapaths(rollout_graph)
     terminal_dp, make_terminal_dp = datapaths(terminal_graph)
@@ -66,11 +90,11 @@ def assemble_array(cfg, model, latencies=None, instance=inline, name=None):
 
     def make_stage():
         dp = instance(f"{name}_rollout_dp", make_rollout_dp, separate=True)
-        return RolloutStage(dp, rollout_dp.latency, nx, nu, n_p, S, R)
+        return RolloutStage(dp, rollout_dp.latency, nx, nu, n_p, S, R, ii)
 
     def make_terminal():
         dp = instance(f"{name}_terminal_dp", make_terminal_dp, separate=True)
-        return TerminalStage(dp, terminal_dp.latency, nx, n_p, idx)
+        return TerminalStage(dp, terminal_dp.latency, nx, n_p, idx, ii)
 
     def make_pipeline():
         stages = [instance(f"{name}_stage_s{S}_r{R}", make_stage) for _ in range(K)]
@@ -78,6 +102,6 @@ def assemble_array(cfg, model, latencies=None, instance=inline, name=None):
         return Pipeline(stages, terminal, nx, nu, n_p, idx, S, R)
 
     pipes = [instance(f"{name}_pipeline_k{K}_s{S}_r{R}", make_pipeline) for _ in range(cfg.pipelines)]
-    loop = rollout_dp.latency + 1
-    array = RolloutArray(cfg, pipes, nx, nu, n_p, loop, R, settle)
-    return AssembledArray(array, rollout_dp.latency, terminal_dp.latency, loop, R, settle)
+    loop = loop_cycles(rollout_dp.latency, ii)
+    array = RolloutArray(cfg, pipes, nx, nu, n_p, loop, R, settle, ii)
+    return AssembledArray(array, rollout_dp.latency, terminal_dp.latency, loop, R, settle, ii)

@@ -7,6 +7,14 @@ iteration x_{t+1} = F(x_t, u_t), c_{t+1} = c_t + L(x_t, u_t, R). The loop (input
 datapath) takes :attr:`loop_cycles` = L cycles, so a stage holds L rollouts in flight; with S = 1
 it is a plain pipeline stage and the recirculation multiplexer is not built.
 
+Folded (``ii > 1``, a :class:`hw.dataflow.FoldedDatapath` of that initiation interval): the datapath
+takes a slot only on its phase 0, so the loop is padded to ``L = ii * ceil((latency + 1) / ii)``
+(:func:`~.timing.loop_cycles`) and holds ``L / ii`` rollouts, one every ``ii`` cycles. The padding
+costs no wide delay line: the outputs are held in one register set, loaded when ``o_valid`` is high
+(they are read ``L - 1 - latency < ii`` cycles later, before the next set's outputs), the valid bit
+goes through ``L - 1 - latency`` flip-flops and the rollout index through ``L / ii`` registers
+shifted once per ``ii`` cycles (:func:`~.phase.strided_delay`).
+
 Input buffer bank: ``R`` words (``R`` rollouts per pipeline) of ``S * nu`` float32, word ``j``
 holding u of local rollout ``j`` for this stage's S iterations (iteration ``s`` in float32 words
 ``s * nu .. s * nu + nu - 1``). The loader writes a whole word per beat through ``u``
@@ -19,6 +27,8 @@ from amaranth.lib.memory import Memory
 from amaranth.lib.wiring import In, Out
 
 from .interfaces import BankWrite, Schedule, Slot, index_bits, step_bits
+from .phase import delay, phase_counter, strided_delay
+from .timing import loop_cycles
 
 __all__ = ["RolloutStage", "index_bits", "step_bits"]
 
@@ -34,6 +44,7 @@ class RolloutStage(wiring.Component):
     nx, nu, n_params : state, input and parameter counts.
     stage_size : S.
     rollouts_per_pipeline : R, rollouts one pipeline holds (the bank depth).
+    ii : int, the datapath's initiation interval (1: spatial; see the module docstring).
 
     Attributes
     ----------
@@ -44,10 +55,11 @@ class RolloutStage(wiring.Component):
     loop_cycles : int, input register plus datapath latency: the recirculation period L.
     """
 
-    def __init__(self, datapath, latency, nx, nu, n_params, stage_size, rollouts_per_pipeline):
+    def __init__(self, datapath, latency, nx, nu, n_params, stage_size, rollouts_per_pipeline, ii=1):
         self._datapath = datapath
         self.latency = latency
-        self.loop_cycles = latency + 1
+        self.ii = ii
+        self.loop_cycles = loop_cycles(latency, ii)
         self.stage_size = stage_size
         self.depth = rollouts_per_pipeline
         self.idx_bits = index_bits(rollouts_per_pipeline)
@@ -85,6 +97,9 @@ class RolloutStage(wiring.Component):
         u = read.data.word_select(step_r, u_width) if self.stage_size > 1 else read.data
 
         m.d.comb += [dp.x.eq(x_r), dp.c.eq(c_r), dp.u.eq(u), dp.p.eq(self.p), dp.i_valid.eq(valid_r)]
+        if self.ii > 1:
+            self._folded_outputs(m, dp, idx_r)
+            return m
         idx = idx_r
         for k in range(self.latency):             # the rollout index travels beside the datapath
             reg = Signal(self.idx_bits, name=f"idx_d{k + 1}", reset_less=True)
@@ -93,3 +108,17 @@ class RolloutStage(wiring.Component):
         m.d.comb += [self.dn.x.eq(dp.x_next), self.dn.c.eq(dp.c_next), self.dn.valid.eq(dp.o_valid),
                      self.dn.idx.eq(idx)]
         return m
+
+    def _folded_outputs(self, m, dp, idx_r):
+        """``dn`` of a folded stage: the outputs ``pad`` cycles after they leave the datapath."""
+        pad = self.loop_cycles - 1 - self.latency
+        x, c = dp.x_next.as_value(), dp.c_next
+        if pad:
+            x_h = Signal(len(x), name="x_hold", reset_less=True)
+            c_h = Signal(32, name="c_hold", reset_less=True)
+            with m.If(dp.o_valid):
+                m.d.sync += [x_h.eq(x), c_h.eq(c)]
+            x, c = x_h, c_h
+        entering = phase_counter(m, self.ii) == 0
+        m.d.comb += [self.dn.x.eq(x), self.dn.c.eq(c), self.dn.valid.eq(delay(m, dp.o_valid, pad, "valid_pad")),
+                     self.dn.idx.eq(strided_delay(m, idx_r, entering, self.ii, self.loop_cycles - 1, "idx"))]
