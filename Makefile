@@ -31,12 +31,16 @@ test: $(STAMP) iverilog
 demo: $(STAMP) iverilog
 	$(BIN)/mppi-accel run obstacle --engine verilator --out build/demo
 
-# Array shape for make verilog / make synth (defaults: one pipeline over the paper's horizon of 25).
+# Array shape for make verilog / make synth / make implement (defaults: one pipeline over the paper's
+# horizon of 25); FOLD=addsub=4,mul=4,cmp=1 folds its datapaths onto that many shared float units
+# (default empty: spatial). make bench folds its shapes with FOLD too.
 PIPELINES    ?= 1
 HORIZON      ?= 25
 STAGE_SIZE   ?= 1
 MAX_ROLLOUTS ?= 256
-SHAPE := --pipelines $(PIPELINES) --horizon $(HORIZON) --stage-size $(STAGE_SIZE) --max-rollouts $(MAX_ROLLOUTS)
+FOLD         ?=
+FOLD_ARG := $(if $(FOLD),--fold $(FOLD))
+SHAPE := --pipelines $(PIPELINES) --horizon $(HORIZON) --stage-size $(STAGE_SIZE) --max-rollouts $(MAX_ROLLOUTS) $(FOLD_ARG)
 
 ## verilog: write the RTL into build/verilog/ and lint each distinct module on its own (verilator
 ## --lint-only -Wall, its children as port-only stubs, in bounded time and memory); fails on any
@@ -61,7 +65,7 @@ implement: $(STAMP)
 
 ## bench: array throughput for the paper's Table I shapes (cycles, build time, simulation speed)
 bench: $(STAMP)
-	$(BIN)/python bench/array_bench.py
+	$(BIN)/python bench/array_bench.py $(FOLD_ARG)
 
 # Soak size: pairs per op (spread over every latency of its core) and which ops (default all six).
 SOAK_PAIRS ?= 100000000

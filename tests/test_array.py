@@ -4,7 +4,7 @@ batch sizes, back-pressure, overflowing costs, consecutive batches and refused h
 import numpy as np
 import pytest
 
-from hw.config import ArrayConfig
+from hw.config import ArrayConfig, Fold
 from hw.kernel.quadrotor import QuadrotorParams
 from hw.rollout import ERR_BUSY, ERR_OVERFLOW, ERR_START, build_array
 from host.engines import GoldenEngine
@@ -23,6 +23,13 @@ SHAPES = {
                             vehicle=QuadrotorParams(mass_kg=0.816)),                   # 20 % heavier
     "p1_h25_s5": ArrayConfig(pipelines=1, horizon=25, stage_size=5, max_rollouts=32),  # paper horizon
 }
+# Folded arrays (datapaths on shared units, cores at their maximum latency): a quadrotor stage that
+# recirculates (S = 2, II = 21) and two pipelines of plain stages (S = 1, II = 11).
+FOLDED = {
+    "p1_h4_s2_f4_4_1": ArrayConfig(pipelines=1, horizon=4, stage_size=2, max_rollouts=16, fold=Fold(4, 4, 1)),
+    "p2_h4_s1_f8_8_1": ArrayConfig(pipelines=2, horizon=4, stage_size=1, max_rollouts=8, fold=Fold(8, 8, 1)),
+}
+SHAPES.update(FOLDED)
 HOVER = np.array([0.1, -0.2, 0.3, 0, 0, 0, 1, 0, 0, 0, 0.05, 0, 0], dtype=np.float32)
 
 
@@ -62,13 +69,28 @@ def engines():
         engine.close()
 
 
-@pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.xdist_group(f"array_{n}")) for n in SHAPES])
+@pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.xdist_group(f"array_{n}")) for n in SHAPES
+                                  if n not in FOLDED])
 def test_shapes_bit_exact(engines, name, record_property):
     cfg = SHAPES[name]
     engine = engines(name)
     for n in sorted({1, cfg.pipelines + 1, cfg.max_rollouts - 1, cfg.max_rollouts}):
         check(engine, cfg, HOVER, batch(cfg, n, seed=n), params(n), record_property)
         assert engine.last_cycles <= engine.design.batch_cycles(n) + n + 4     # static schedule + drain
+
+
+@pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.xdist_group(f"array_{n}")) for n in FOLDED])
+def test_folded_shapes_bit_exact_with_back_pressure(engines, name, record_property):
+    """Folded arrays, the host ready 30 % of cycles: N = 1, P + 1, NMAX - 1, NMAX, then a NaN
+    state (every cost the canonical NaN), all golden on 32 bits."""
+    cfg = SHAPES[name]
+    engine = engines(name, ready_probability=0.3)
+    assert engine.design.ii > 1 and engine.design.top.endswith(cfg.fold_tag)
+    for n in sorted({1, cfg.pipelines + 1, cfg.max_rollouts - 1, cfg.max_rollouts}):
+        check(engine, cfg, HOVER, batch(cfg, n, seed=n), params(n), record_property)
+    nan_x0 = HOVER.copy()
+    nan_x0[3] = np.float32(np.nan)
+    assert np.isnan(check(engine, cfg, nan_x0, batch(cfg, 5, 5), params(5), record_property)).all()
 
 
 @SMALL_GROUP

@@ -18,6 +18,7 @@ from hw.kernel import DoubleIntegrator, ParamLayout, tree_sum
 from hw.kernel.golden import rollout_costs
 from hw.rollout import ERR_BUSY, ERR_OVERFLOW, ERR_START, ArrayDesign, assemble_array
 from hw.rollout.array import check_widths
+from hw.rollout.assemble import array_timing
 
 CFG = ArrayConfig(pipelines=2, horizon=2, stage_size=2, max_rollouts=4, model="double_integrator")
 NMAX = CFG.max_rollouts
@@ -506,6 +507,7 @@ def test_folded_schedule_cycles_formula(folded_bench):
     datapaths' phase, and the last cost comes exactly when the formula says, for N = 1, 5, NMAX."""
     built = folded_bench.built
     assert (built.ii, built.loop_cycles, built.timing.slots) == (6, 84, 14)
+    assert array_timing(FOLDED) == built.timing              # the figures without building the array
     seen = check_schedule_cycles(folded_bench, FOLDED, [(1, 0), (5, 1), (FOLDED.max_rollouts, 3), (2, 2)])
     assert len({wait for _, wait, _ in seen}) >= 3
 

@@ -9,6 +9,7 @@ import pytest
 from host.closed_loop import fly, open_engine
 from host.plant import hover_state
 from host.scenario import load_scenario, parse_overrides
+from hw.config import Fold
 from hw.kernel.quadrotor import QuadrotorParams
 
 pytestmark = pytest.mark.xdist_group("array_p2_h6_s3")   # beside test_array.py's tests of this shape
@@ -65,3 +66,28 @@ def test_non_default_vehicle_flies_identically_on_rtl(record_property):
     assert flights["golden"].states.tobytes() == flights["verilator"].states.tobytes()
     assert flights["verilator"].vehicle == HEAVY and flights["verilator"].initial_command[0] == HEAVY.hover_thrust_n
     record_property("vectors", ("closed-loop steps, heavy vehicle, verilator", len(flights["verilator"].commands)))
+
+
+# tests/test_array.py's folded shape p1_h4_s2_f4_4_1 (II = 21): no extra build.
+FOLDED_ARRAY = ["rollouts=16", "horizon=4", "array.pipelines=1", "array.stage_size=2"]
+
+
+@pytest.mark.xdist_group("array_p1_h4_s2_f4_4_1")
+def test_folded_array_flies_identically(record_property):
+    """30 control steps of the obstacle scenario on a folded array (4 addsub, 4 mul, 1 cmp units):
+    commands and trajectory byte-identical to the golden engine's."""
+    steps = 30
+    scenario = load_scenario("obstacle", parse_overrides(FOLDED_ARRAY + [f"duration_s={steps * 0.02:.2f}"]))
+    cfg = replace(scenario.array_config(), fold=Fold(addsub=4, mul=4, cmp=1))
+    flights = {}
+    for name in ("golden", "verilator"):
+        with open_engine(name, cfg) as engine:
+            flights[name] = fly(scenario, engine, progress=False)
+            if name == "verilator":
+                assert engine.design.ii == 21 and engine.design.top.endswith("_f4_4_1")
+    golden, rtl = flights["golden"], flights["verilator"]
+    assert golden.commands.shape == (steps, 4)
+    assert golden.commands.tobytes() == rtl.commands.tobytes()
+    assert golden.states.tobytes() == rtl.states.tobytes()
+    assert np.linalg.norm(np.diff(golden.states[:, :3], axis=0), axis=1).sum() > 0   # it really flew
+    record_property("vectors", ("closed-loop steps, folded array, verilator", steps))

@@ -284,6 +284,22 @@ def test_cli_errors_before_any_work(argv, message, tmp_path, capsys):
     assert not (tmp_path / "out").exists()
 
 
+@pytest.mark.parametrize("command", [["run", "reach", "--engine", "golden"], ["verilog"],
+                                     ["synth", "-P", "1", "-H", "5", "-S", "1"]])
+def test_cli_fold_budget_checked_before_any_work(command, tmp_path, capsys):
+    """--fold: an unknown kind or a bad count is a usage error naming it; a budget without a unit
+    kind the quadrotor needs is refused naming the kind and the stage, before anything is written."""
+    out = [] if command[0] == "synth" else ["--out", str(tmp_path / "out")]
+    for budget, message in (("addsub=4,alu=1", "Unknown unit kind 'alu'"),
+                            ("addsub=4,mul=-1", "'mul' must be a non-negative integer, not -1")):
+        with pytest.raises(SystemExit):
+            main(command + ["--fold", budget] + out)
+        assert message in capsys.readouterr().err
+    assert main(command + ["--fold", "addsub=4,mul=4"] + out) == 2
+    assert "cannot fold the quadrotor rollout stage: Folding budget has 0 'cmp' units" in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()
+
+
 def test_cli_paper_golden_writes_the_comparison(tmp_path):
     out = tmp_path / "paper"
     assert main(["paper", "--engine", "golden", "--out", str(out), "--quiet", "--scenarios", "reach",

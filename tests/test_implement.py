@@ -9,6 +9,7 @@ import json
 
 import pytest
 
+from hw.config import ArrayConfig, Fold
 from hw.fp import MAX_LATENCY
 from hw.synth import ecp5
 from hw.synth import implement as impl
@@ -81,6 +82,25 @@ def test_bad_input_is_named_before_any_tool(tmp_path, monkeypatch, capsys):
     assert "'fast'" in capsys.readouterr().err
     assert main(["implement", "--unit", "pipeline", "--horizon", "25", "--stage-size", "4"]) == 2
     assert "must divide" in capsys.readouterr().err
+    with pytest.raises(ValueError, match="0 'mul' units but the graph has 73"):
+        impl.implement("array", fold=Fold(addsub=2, mul=0, cmp=1), cache_dir=tmp_path)
+    assert main(["implement", "--unit", "array", "--fold", "addsub=1,mul=1"]) == 2
+    assert "0 'cmp' units" in capsys.readouterr().err
+    assert main(["implement", "--core", "add", "--fold", "addsub=1,mul=1,cmp=1"]) == 2
+    assert "not both" in capsys.readouterr().err
+
+
+def test_iteration_figures_of_an_array():
+    """cycles_per_batch_n200 is the static schedule's count (checked against amaranth.sim in
+    tests/test_array_protocol.py) at its largest alignment wait; the iteration time is it at fmax."""
+    from hw.rollout.assemble import array_timing
+    cfg = ArrayConfig(horizon=25, stage_size=25, fold=Fold(addsub=4, mul=4, cmp=1))
+    figures = impl.iteration_figures(cfg, 100.0)
+    cycles = array_timing(cfg).batch_cycles(200, wait=20)
+    assert figures == {"cycles_per_batch_n200": cycles, "iteration_ms_n200": round(cycles / 1e5, 4), "ii": 21}
+    assert impl.iteration_figures(ArrayConfig(max_rollouts=64), 100.0)["cycles_per_batch_n200"] is None
+    spatial = impl.iteration_figures(ArrayConfig(), None)
+    assert spatial["ii"] == 1 and spatial["iteration_ms_n200"] is None
 
 
 def test_fit_check_ooc_wrapper_and_log_reading():

@@ -3,13 +3,17 @@
 ``implement --core add --latency max`` implements one float core; ``--unit rollout`` / ``terminal`` /
 ``stage`` / ``pipeline`` / ``array`` the rollout array's modules for the shape ``--pipelines --horizon
 --stage-size --max-rollouts`` (default P=1, H=25, S=1, N=256; giving a shape without ``--unit`` means
-the array). ``--seeds K`` places with seeds 1..K and reports the median and best fmax. ``--json``
+the array; ``--fold addsub=4,mul=4,cmp=1`` folds its datapaths). For the array the result also has
+``cycles_per_batch_n200`` (start to the last cost of an N = 200 batch, from the static schedule) and
+``iteration_ms_n200`` (at the median fmax). ``--seeds K`` places with seeds 1..K and reports the median and best fmax. ``--json``
 prints one JSON object as the last line. Exit status 0, or 1 when the unit does not fit the device
 (the message names the resource, what it needs and what the device has) or a tool failed.
 """
 
 import json
 import sys
+
+from host.commands import add_fold_option
 
 
 def register(sub):
@@ -25,6 +29,7 @@ def register(sub):
     what.add_argument("--stage-size", "-S", type=int, help="array: rollout steps per stage S (default 1)")
     what.add_argument("--max-rollouts", "-N", type=int, help="array: maximum rollouts N per run (default 256)")
     what.add_argument("--model", default="quadrotor", help="kernel: quadrotor (default) or double_integrator")
+    add_fold_option(what)
     p.add_argument("--device", default="ecp5-85",
                    help="ecp5-85 (LFE5U-85F, default), ecp5-45, ecp5-25, ecp5-um5g-85 (speed 8); CABGA381")
     p.add_argument("--seeds", type=int, default=3, help="placement seeds 1..K; median and best fmax (default 3)")
@@ -42,8 +47,8 @@ def _request(args):
     shape = {"pipelines": args.pipelines, "horizon": args.horizon, "stage_size": args.stage_size,
              "max_rollouts": args.max_rollouts}
     if args.core is not None:
-        if args.unit is not None or any(v is not None for v in shape.values()):
-            raise ValueError("give either --core (with --latency) or --unit / a shape, not both")
+        if args.unit is not None or any(v is not None for v in shape.values()) or args.fold is not None:
+            raise ValueError("give either --core (with --latency) or --unit / a shape / --fold, not both")
         unit, latency = "core", args.latency
         if latency not in (None, "max"):
             try:
@@ -60,6 +65,7 @@ def _request(args):
         defaults = {"pipelines": 1, "horizon": 25, "stage_size": 1, "max_rollouts": 256}
         shape = {k: defaults[k] if v is None else v for k, v in shape.items()}
         shape["model"] = args.model
+        shape["fold"] = args.fold
     if args.jobs < 1:
         raise ValueError(f"--jobs must be >= 1, not {args.jobs}")
     if args.timeout is not None and not args.timeout > 0:
@@ -74,7 +80,7 @@ def result_lines(r):
     """Readable lines of one :func:`hw.synth.implement.implement` result."""
     what = (f"{r['unit_top']}: binary32 {r['op']} core, latency {r['latency']}" if r["unit"] == "core" else
             f"{r['unit_top']}: {r['unit']} of P={r['pipelines']} H={r['horizon']} S={r['stage_size']} "
-            f"N={r['max_rollouts']} ({r['model']})")
+            f"N={r['max_rollouts']} ({r['model']}{', folded ' + r['fold'] if r.get('fold') else ''})")
     if not r["fits"]:
         return [what, f"  {r['message']}"]
     cp = r["critical_path"] or {}
@@ -94,6 +100,10 @@ def result_lines(r):
     if r.get("rollout_steps_per_s"):
         lines.append(f"  throughput  {r['rollout_steps_per_s']:.4g} rollout steps/s "
                      f"({r['rollout_steps_per_cycle']} per cycle)")
+    if r.get("cycles_per_batch_n200"):
+        ms = r["iteration_ms_n200"]
+        lines.append(f"  iteration   {r['cycles_per_batch_n200']} cycles for N = 200 (II {r['ii']})"
+                     + (f", {ms:.3f} ms at {r['fmax_mhz']:.1f} MHz" if ms else ""))
     lines.append(f"  time        {r['seconds']:.1f} s; nextpnr per seed {', '.join(f'{s:.1f}' for s in r['pnr_seconds'])} s"
                  f" ({'all cached' if r['cached'] else 'run now'}; {r['tool']})")
     return lines

@@ -7,10 +7,12 @@ SCENARIO is a TOML file or the name of one in ``scenarios/`` (``reach``, ``obsta
 """
 
 import json
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
+from host.commands import add_fold_option
 from hw.kernel.quadrotor import INPUT_NAMES, STATE_NAMES
 
 ENGINE_HELP = "rollout engine: verilator or icarus (the RTL in simulation) or golden (numpy); default verilator"
@@ -24,19 +26,21 @@ def register(sub):
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", dest="overrides",
                    help="override a scenario field, VALUE in TOML (e.g. --set target=[0.2,-0.3,0.4]); repeatable")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_fold_option(p)
     p.set_defaults(func=run)
 
 
-def prepare(scenario_name, engine, overrides=None):
+def prepare(scenario_name, engine, overrides=None, fold=None):
     """Validate everything a flight needs before it starts: ``(scenario, array_config)``.
 
-    ``overrides``: dict field -> value (see :func:`host.scenario.parse_overrides`).
+    ``overrides``: dict field -> value (see :func:`host.scenario.parse_overrides`). ``fold``: a
+    :class:`hw.config.Fold` for the RTL array (the golden engine computes the same bits either way).
     """
     from host.closed_loop import check_engine_name
     from host.scenario import load_scenario
     check_engine_name(engine)
     scenario = load_scenario(scenario_name, overrides)
-    cfg = scenario.array_config()
+    cfg = replace(scenario.array_config(), fold=fold)
     scenario.check_engine(cfg)
     return scenario, cfg
 
@@ -89,10 +93,10 @@ def summary(metrics):
 def run(args):
     from host.plots import save_flight_figures
     from host.scenario import parse_overrides
-    scenario, cfg = prepare(args.scenario, args.engine, parse_overrides(args.overrides))
+    scenario, cfg = prepare(args.scenario, args.engine, parse_overrides(args.overrides), args.fold)
     out_dir = args.out if args.out is not None else Path("build/runs") / scenario.name
     flight, metrics = fly_and_score(scenario, cfg, args.engine, progress=not args.quiet)
-    title = f"{scenario.name}: {args.engine}, N = {scenario['rollouts']}"
+    title = f"{scenario.name}: {args.engine}, N = {scenario['rollouts']}" + (f", folded {cfg.fold}" if cfg.fold else "")
     paths = save_flight_figures(flight, scenario, out_dir, title=title, vehicle=flight.vehicle)
     paths += write_records(flight, metrics, scenario, out_dir)
     print(summary(metrics))

@@ -4,12 +4,14 @@
 --stage-size S`` the rollout array. ``--json`` prints one JSON object instead of the table.
 With ``--json`` the object also has ``fmax_est_mhz``, a clock *estimate* for UltraScale+ from the LUT
 levels (:mod:`hw.synth.estimate`), and ``rollout_steps_per_s`` (= that x rollout steps per cycle, P x K
-for the array). ``synth-cores`` synthesises every float core at every latency and writes ``build/synth/cores.md``.
+for the array, P x K / II folded with ``--fold addsub=4,mul=4,cmp=1``). ``synth-cores`` synthesises every float core at every latency and writes ``build/synth/cores.md``.
 """
 
 import json
 import sys
 from pathlib import Path
+
+from host.commands import add_fold_option
 
 
 def register(sub):
@@ -21,6 +23,7 @@ def register(sub):
     what.add_argument("--horizon", "-H", type=int, help="array: horizon H (K = H / S stages)")
     what.add_argument("--stage-size", "-S", type=int, help="array: rollout steps per stage S")
     what.add_argument("--max-rollouts", "-N", type=int, help="array: maximum rollouts N per run")
+    add_fold_option(what)
     p.add_argument("--mode", choices=("per-module", "flat"), default="per-module",
                    help="array: each distinct module once x instance count (default), or the whole top flat")
     p.add_argument("--jobs", "-j", type=int, default=2, help="Yosys processes at once (default 2)")
@@ -38,8 +41,9 @@ def _check(args):
     """Validate the argument combination before any Verilog or Yosys work."""
     array = [args.pipelines, args.horizon, args.stage_size]
     if args.core is not None:
-        if any(v is not None for v in array + [args.max_rollouts]):
-            raise ValueError("give either --core (with --latency) or --pipelines/--horizon/--stage-size, not both")
+        if any(v is not None for v in array + [args.max_rollouts, args.fold]):
+            raise ValueError("give either --core (with --latency) or --pipelines/--horizon/--stage-size (and --fold), "
+                             "not both")
         from hw.fp import resolve_latency
         resolve_latency(args.core, args.latency)
         return "core"
@@ -48,7 +52,7 @@ def _check(args):
     if any(v is None for v in array):
         raise ValueError("give --core OP, or all of --pipelines P, --horizon H and --stage-size S")
     from hw.synth.array import check_shape
-    check_shape(args.pipelines, args.horizon, args.stage_size, args.max_rollouts)
+    check_shape(args.pipelines, args.horizon, args.stage_size, args.max_rollouts, args.fold)
     return "array"
 
 
@@ -57,7 +61,10 @@ def clock_estimate(result, kind):
     ``rollout_steps_per_cycle`` (P x K for the array, ``None`` for a core) and ``rollout_steps_per_s``."""
     from hw.synth.estimate import rollout_steps_per_s, xcup_fmax_estimate
     fmax = xcup_fmax_estimate(result["logic_levels"])
-    steps = result["pipelines"] * result["stages"] if kind == "array" else None
+    steps = None
+    if kind == "array":
+        ii = result.get("ii", 1)
+        steps = result["pipelines"] * result["stages"] / ii if ii > 1 else result["pipelines"] * result["stages"]
     return {"fmax_est_mhz": fmax, "fmax_est_basis": "estimate from LUT levels (hw/synth/estimate.py), not timing",
             "rollout_steps_per_cycle": steps, "rollout_steps_per_s": rollout_steps_per_s(fmax, steps)}
 
@@ -77,9 +84,10 @@ def run(args):
             if args.no_cache:
                 raise ValueError("--no-cache is for --core; remove build/synth/cache entries to re-run an array")
             result = synth_array(args.pipelines, args.horizon, args.stage_size, args.max_rollouts, mode=args.mode,
-                                 jobs=args.jobs)
+                                 jobs=args.jobs, fold=args.fold)
             title = (f"rollout array P={args.pipelines} H={args.horizon} S={args.stage_size} "
-                     f"(K={result['stages']} stages per pipeline)")
+                     f"(K={result['stages']} stages per pipeline)"
+                     + (f", folded {args.fold} (II {result['ii']})" if args.fold is not None else ""))
     except (ImportError, RuntimeError) as error:
         print(f"mppi-accel synth: error: {error}", file=sys.stderr)
         return 1

@@ -4,6 +4,8 @@ import sys
 import time
 from pathlib import Path
 
+from host.commands import add_fold_option
+
 
 def register(sub):
     p = sub.add_parser("verilog", help="generate the RTL (Verilog) into build/verilog/")
@@ -13,6 +15,7 @@ def register(sub):
     p.add_argument("--stage-size", type=int, default=1, help="S, iterations per stage; divides H (default 1)")
     p.add_argument("--max-rollouts", type=int, default=256, help="NMAX, largest batch (default 256)")
     p.add_argument("--model", default="quadrotor", help="kernel (default quadrotor)")
+    add_fold_option(p)
     p.add_argument("--lint", action="store_true",
                    help="lint each distinct module with verilator --lint-only -Wall (children as stubs, waivers "
                         "in sim/lint.vlt); exit status 1 on any warning outside the waivers")
@@ -24,7 +27,7 @@ def run(args):
     from hw.rollout import build_array
     from hw.verilog import write_fp_cores
     cfg = ArrayConfig(pipelines=args.pipelines, horizon=args.horizon, stage_size=args.stage_size,
-                      max_rollouts=args.max_rollouts, model=args.model)      # checked before any work
+                      max_rollouts=args.max_rollouts, model=args.model, fold=args.fold)      # checked before any work
     start = time.monotonic()
     cores = write_fp_cores(args.out)
     print(f"float cores: {len(cores)} files in {args.out / 'fp'} (every op at every latency)")
@@ -35,8 +38,10 @@ def run(args):
     print(f"array {design.top}: {len(files)} modules, {lines} lines in {array_dir}")
     for name, text in design.library.texts.items():
         print(f"  {name:<44} {len(text.splitlines()):>6} lines")
+    timing = design.timing
     print(f"  rollout datapath latency {design.rollout_latency} cycles, stage loop {design.loop_cycles} cycles, "
-          f"{cfg.rollouts_per_cycle:g} rollouts/cycle")
+          f"II {timing.ii}: {timing.rollouts_per_cycle:g} rollouts/cycle; "
+          f"a batch of N = {min(200, cfg.max_rollouts)} takes {timing.batch_cycles(min(200, cfg.max_rollouts))} cycles")
     regs = design.regmap.write(args.out / cfg.tag)
     print(f"AXI top {design.axi_top} (AXI4-Lite + AXI4-Stream); register map: {', '.join(map(str, regs))}")
     status = lint_and_report([*cores, *files]) if args.lint else 0

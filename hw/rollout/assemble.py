@@ -19,7 +19,7 @@ from .stage import RolloutStage
 from .terminal import TerminalStage
 from .timing import ArrayTiming, loop_cycles
 
-__all__ = ["AssembledArray", "assemble_array", "inline"]
+__all__ = ["AssembledArray", "assemble_array", "array_timing", "inline"]
 
 
 def inline(name, build, separate=False):
@@ -47,6 +47,27 @@ class AssembledArray:
                            self.terminal_latency, self.settle_cycles)
 
 
+def _compiler(cfg, rollout_graph, terminal_graph, latencies, core):
+    """``(compile(graph) -> datapath, ii)`` for ``cfg``: spatial, or folded on ``cfg.fold`` at the
+    larger of the two graphs' resource bounds (see :func:`assemble_array`)."""
+    fold = cfg.fold
+    if fold is None:
+        return lambda graph: Datapath(graph, latencies, core_factory=core), 1
+    ii = max(ii_bound(rollout_graph, fold.budget), ii_bound(terminal_graph, fold.budget))
+    folded_latencies = {**MAX_LATENCY, **(latencies or {})}
+    return lambda graph: FoldedDatapath(graph, fold.budget, folded_latencies, core_factory=core, ii=ii), ii
+
+
+def array_timing(cfg, latencies=None):
+    """The :class:`~.timing.ArrayTiming` of the array :func:`assemble_array` builds for ``cfg``, from the
+    datapaths' schedules alone (nothing elaborated: well under a second for the quadrotor)."""
+    rollout_graph, terminal_graph = trace_stages(cfg.build_model())
+    compile_graph, ii = _compiler(cfg, rollout_graph, terminal_graph, latencies, make_core)
+    rollout, terminal = compile_graph(rollout_graph), compile_graph(terminal_graph)
+    return ArrayTiming(cfg.pipelines, cfg.horizon, cfg.stage_size, ii, rollout.latency, terminal.latency,
+                       max(rollout.static_settle_cycles, terminal.static_settle_cycles))
+
+
 def assemble_array(cfg, model, latencies=None, instance=inline, name=None):
     """Build the array for ``cfg`` (shape) and ``model`` (a :class:`hw.kernel.Model`).
 
@@ -66,14 +87,7 @@ def assemble_array(cfg, model, latencies=None, instance=inline, name=None):
     check_widths(cfg, model.nx, model.params.size)
     rollout_graph, terminal_graph = trace_stages(model)
     core = lambda op, latency: instance(core_name(op, latency), lambda: make_core(op, latency))
-    fold = getattr(cfg, "fold", None)
-    if fold is None:
-        ii = 1
-        compile_graph = lambda graph: Datapath(graph, latencies, core_factory=core)
-    else:
-        ii = max(ii_bound(rollout_graph, fold.budget), ii_bound(terminal_graph, fold.budget))
-        folded_latencies = {**MAX_LATENCY, **(latencies or {})}
-        compile_graph = lambda graph: FoldedDatapath(graph, fold.budget, folded_latencies, core_factory=core, ii=ii)
+    compile_graph, ii = _compiler(cfg, rollout_graph, terminal_graph, latencies, core)
 
     def datapaths(graph):
         """The first datapath (for its numbers) and a builder handing it out first, then fresh ones."""

@@ -61,6 +61,11 @@ class ArrayTiming:
         return self.loop_cycles // self.ii
 
     @property
+    def rollouts_per_cycle(self):
+        """Steady-state throughput: ``P / (S x ii)`` rollouts per cycle."""
+        return self.pipelines / (self.stage_size * self.ii)
+
+    @property
     def terminal_register(self):
         """Cycles of input register in front of the terminal datapath: 1 when folded (``ii > 1``), else 0."""
         return int(self.ii > 1)

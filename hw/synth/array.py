@@ -17,18 +17,19 @@ __all__ = ["ARRAY_VERILOG_DIR", "check_shape", "rollouts_per_cycle", "synth_arra
 ARRAY_VERILOG_DIR = Path(__file__).resolve().parents[2] / "build" / "synth" / "verilog"
 
 
-def check_shape(pipelines, horizon, stage_size, max_rollouts=None):
-    """Check an array shape with :class:`hw.config.ArrayConfig` (the one validation); return the
-    number of stages per pipeline ``K = horizon / stage_size``.
+def check_shape(pipelines, horizon, stage_size, max_rollouts=None, fold=None):
+    """Check an array shape with :class:`hw.config.ArrayConfig` (the one validation; ``fold`` a
+    :class:`hw.config.Fold` or ``None``); return the number of stages per pipeline ``K = horizon / stage_size``.
 
     Raises
     ------
     ValueError
-        A value is not a positive integer, or ``stage_size`` does not divide ``horizon``.
+        A value is not a positive integer, ``stage_size`` does not divide ``horizon``, or the fold
+        budget lacks a unit kind the model needs.
     """
     from hw.config import ArrayConfig
     kwargs = {} if max_rollouts is None else {"max_rollouts": max_rollouts}
-    return ArrayConfig(pipelines=pipelines, horizon=horizon, stage_size=stage_size, **kwargs).stages
+    return ArrayConfig(pipelines=pipelines, horizon=horizon, stage_size=stage_size, fold=fold, **kwargs).stages
 
 
 def rollouts_per_cycle(pipelines, stage_size):
@@ -36,20 +37,19 @@ def rollouts_per_cycle(pipelines, stage_size):
     return pipelines / stage_size
 
 
-def _write_array(pipelines, horizon, stage_size, max_rollouts, out_dir):
+def _write_array(pipelines, horizon, stage_size, max_rollouts, out_dir, fold=None):
     from hw.config import ArrayConfig
     from hw.rollout.emit import write_array
-    kwargs = {"pipelines": pipelines, "horizon": horizon, "stage_size": stage_size}
+    kwargs = {"pipelines": pipelines, "horizon": horizon, "stage_size": stage_size, "fold": fold}
     if max_rollouts is not None:
         kwargs["max_rollouts"] = max_rollouts
     config = ArrayConfig(**kwargs)
     files, top = write_array(config, out_dir)
-    return [Path(f) for f in ([files] if isinstance(files, (str, Path)) else files)], top, \
-        getattr(config, "max_rollouts", max_rollouts)
+    return [Path(f) for f in ([files] if isinstance(files, (str, Path)) else files)], top, config
 
 
 def synth_array(pipelines, horizon, stage_size, max_rollouts=None, mode="per-module", jobs=2, cache_dir=None,
-                verilog_dir=None, units=None):
+                verilog_dir=None, units=None, fold=None):
     """Synthesise one array configuration.
 
     Parameters
@@ -62,24 +62,31 @@ def synth_array(pipelines, horizon, stage_size, max_rollouts=None, mode="per-mod
     units : callable or None
         ``units(files, top) -> list of SynthUnit`` for per-module mode (default: read the hierarchy
         from the Verilog), e.g. a module list with instance counts provided by the array's emitter.
+    fold : :class:`hw.config.Fold` or None
+        Fold the datapaths on this budget (default: spatial).
 
     Returns
     -------
     dict
         :func:`hw.synth.synthesize`'s result plus ``pipelines``, ``horizon``, ``stage_size``,
-        ``stages`` (K), ``max_rollouts`` (the N used) and ``rollouts_per_cycle`` (P / S).
+        ``stages`` (K), ``max_rollouts`` (the N used), ``fold`` (the budget as text, or ``None``) and
+        ``rollouts_per_cycle`` (P / S, spatial; P / (S x II) folded, II in ``ii``).
     """
-    stages = check_shape(pipelines, horizon, stage_size, max_rollouts)
+    stages = check_shape(pipelines, horizon, stage_size, max_rollouts, fold)
     if mode not in MODES:
         raise ValueError(f"Synthesis mode must be one of {', '.join(MODES)}, not {mode!r}")
     name = f"array_p{pipelines}_h{horizon}_s{stage_size}" + (f"_n{max_rollouts}" if max_rollouts else "")
+    name += f"_{fold.tag}" if fold is not None else ""
     out_dir = Path(verilog_dir or ARRAY_VERILOG_DIR) / name
-    files, top, max_rollouts = _write_array(pipelines, horizon, stage_size, max_rollouts, out_dir)
+    files, top, config = _write_array(pipelines, horizon, stage_size, max_rollouts, out_dir, fold)
+    max_rollouts = config.max_rollouts
     if mode == "flat":
         plan = [SynthUnit(tuple(files), top)]
     else:
         plan = (units or units_from_hierarchy)(files, top)
     result = synthesize(plan, mode=mode, jobs=jobs, cache_dir=cache_dir)
+    from hw.rollout.assemble import array_timing
+    ii = array_timing(config).ii
     return {**result, "top": top, "pipelines": pipelines, "horizon": horizon, "stage_size": stage_size,
-            "stages": stages, "max_rollouts": max_rollouts,
-            "rollouts_per_cycle": rollouts_per_cycle(pipelines, stage_size)}
+            "stages": stages, "max_rollouts": max_rollouts, "fold": None if fold is None else str(fold), "ii": ii,
+            "rollouts_per_cycle": rollouts_per_cycle(pipelines, stage_size) / ii}

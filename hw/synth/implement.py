@@ -54,8 +54,11 @@ def _positive(name, value):
 
 
 def check_request(unit, device, seeds, op=None, latency=None, pipelines=1, horizon=25, stage_size=1,
-                  max_rollouts=256, model="quadrotor", freq_mhz=DEFAULT_FREQ_MHZ):
+                  max_rollouts=256, model="quadrotor", freq_mhz=DEFAULT_FREQ_MHZ, fold=None):
     """Check everything about a request before any Verilog, Yosys or nextpnr work.
+
+    ``fold``: a :class:`hw.config.Fold` (the array's datapaths folded on it) or ``None`` (spatial);
+    checked against the model's stage graphs.
 
     ``latency`` may be ``"max"`` (the op's :data:`hw.fp.MAX_LATENCY`) or ``None`` (its default).
     Returns the resolved ``(device, latency)``; raises ``ValueError`` naming the bad value.
@@ -74,11 +77,9 @@ def check_request(unit, device, seeds, op=None, latency=None, pipelines=1, horiz
         return device, resolve_latency(op, latency)
     if op is not None or latency is not None:
         raise ValueError("--latency (and the op) apply to a core only")
-    from hw.kernel import MODELS
-    from .array import check_shape
-    check_shape(pipelines, horizon, stage_size, max_rollouts)
-    if model not in MODELS:
-        raise ValueError(f"Unknown model {model!r}; expected one of {', '.join(MODELS)}")
+    from hw.config import ArrayConfig
+    ArrayConfig(pipelines=pipelines, horizon=horizon, stage_size=stage_size, max_rollouts=max_rollouts, model=model,
+                fold=fold)
     return device, None
 
 
@@ -96,13 +97,14 @@ def _files_below(top, paths):
 
 
 def unit_verilog(unit, out_dir, op=None, latency=None, pipelines=1, horizon=25, stage_size=1, max_rollouts=256,
-                 model="quadrotor"):
+                 model="quadrotor", fold=None):
     """Write a unit's Verilog under ``out_dir``; return ``(files, top, rollout_steps_per_cycle)``.
 
     ``rollout_steps_per_cycle``: rollout steps (x_{t+1} = F(x_t, u_t) with its running cost) the unit
     finishes per clock in steady state: 1 for a rollout datapath and for a stage (one step per cycle
-    whatever S), K for a pipeline, P x K = P x H / S for the array; ``None`` for a core and the
-    terminal datapath (no rollout steps).
+    whatever S), K for a pipeline, P x K = P x H / S for the array, each divided by II when folded
+    (``fold``, a :class:`hw.config.Fold`: one step every II cycles per datapath); ``None`` for a core
+    and the terminal datapath (no rollout steps).
     """
     out_dir = Path(out_dir)
     if unit == "core":
@@ -113,17 +115,17 @@ def unit_verilog(unit, out_dir, op=None, latency=None, pipelines=1, horizon=25, 
     from hw.config import ArrayConfig
     from hw.rollout.emit import build_array
     cfg = ArrayConfig(pipelines=pipelines, horizon=horizon, stage_size=stage_size, max_rollouts=max_rollouts,
-                      model=model)
+                      model=model, fold=fold)
     design = build_array(cfg)
     files = design.library.write(out_dir / "array" / cfg.tag)
-    R, K = design.rollouts_per_pipeline, cfg.stages
-    top, steps = {"rollout": (f"{model}_rollout_dp", 1), "terminal": (f"{model}_terminal_dp", None),
-                  "stage": (f"{model}_stage_s{stage_size}_r{R}", 1),
-                  "pipeline": (f"{model}_pipeline_k{K}_s{stage_size}_r{R}", K),
+    R, K, name = design.rollouts_per_pipeline, cfg.stages, cfg.model_tag + cfg.fold_tag
+    top, steps = {"rollout": (f"{name}_rollout_dp", 1), "terminal": (f"{name}_terminal_dp", None),
+                  "stage": (f"{name}_stage_s{stage_size}_r{R}", 1),
+                  "pipeline": (f"{name}_pipeline_k{K}_s{stage_size}_r{R}", K),
                   "array": (design.top, pipelines * K)}[unit]
     if top not in design.library.texts:
         raise RuntimeError(f"module {top} not emitted; modules: {', '.join(design.library.texts)}")
-    return _files_below(top, files), top, steps
+    return _files_below(top, files), top, steps / design.ii if steps and design.ii > 1 else steps
 
 
 def ooc_wrapper(text, top, wrapper):
@@ -291,19 +293,39 @@ def _place_and_route(netlist, synth_key, device, seed, freq_mhz, cache_dir, use_
     return {**result, "cached": False}
 
 
+#: The batch of the iteration-time figures of an implemented array (``cycles_per_batch_n200``).
+ITERATION_ROLLOUTS = 200
+
+
+def iteration_figures(cfg, fmax_mhz, n=ITERATION_ROLLOUTS):
+    """``cycles_per_batch_n200`` (cycles from start to the last cost of a batch of ``n`` rollouts, from
+    the static schedule: :meth:`hw.rollout.timing.ArrayTiming.batch_cycles`, at the most alignment
+    wait) and ``iteration_ms_n200`` (those cycles at ``fmax_mhz``; ``None`` without a clock), plus
+    ``ii``. Both figures are ``None`` when NMAX < ``n``."""
+    from hw.rollout.assemble import array_timing
+    timing = array_timing(cfg)
+    cycles = timing.batch_cycles(n) if cfg.max_rollouts >= n else None
+    ms = round(cycles / (fmax_mhz * 1e3), 4) if cycles and fmax_mhz else None
+    return {f"cycles_per_batch_n{n}": cycles, f"iteration_ms_n{n}": ms, "ii": timing.ii}
+
+
 def implement(unit, device="ecp5-85", seeds=3, op=None, latency=None, pipelines=1, horizon=25, stage_size=1,
               max_rollouts=256, model="quadrotor", freq_mhz=DEFAULT_FREQ_MHZ, cache_dir=None, verilog_dir=None,
-              use_cache=True, jobs=2, timeout_s=None):
+              use_cache=True, jobs=2, timeout_s=None, fold=None):
     """Check the request (:func:`check_request`), write the unit's Verilog, implement it (:func:`implement_design`).
 
     The result also carries ``unit``, and ``op`` / ``latency`` for a core or the shape
-    (``pipelines``, ``horizon``, ``stage_size``, ``max_rollouts``, ``model``) otherwise.
+    (``pipelines``, ``horizon``, ``stage_size``, ``max_rollouts``, ``model``, ``fold``: the budget as
+    text or ``None``) otherwise; for the array, :func:`iteration_figures` at the median fmax.
     """
     device, latency = check_request(unit, device, seeds, op, latency, pipelines, horizon, stage_size, max_rollouts,
-                                    model, freq_mhz)
+                                    model, freq_mhz, fold)
     shape = {"pipelines": pipelines, "horizon": horizon, "stage_size": stage_size, "max_rollouts": max_rollouts,
              "model": model}
-    files, top, steps = unit_verilog(unit, verilog_dir or IMPLEMENT_DIR / "verilog", op, latency, **shape)
+    files, top, steps = unit_verilog(unit, verilog_dir or IMPLEMENT_DIR / "verilog", op, latency, **shape, fold=fold)
     result = implement_design(files, top, device, seeds, freq_mhz, cache_dir, use_cache, steps, jobs, timeout_s)
-    what = {"op": op, "latency": latency} if unit == "core" else shape
+    what = {"op": op, "latency": latency} if unit == "core" else {**shape, "fold": None if fold is None else str(fold)}
+    if unit == "array":
+        from hw.config import ArrayConfig
+        result.update(iteration_figures(ArrayConfig(**shape, fold=fold), result.get("fmax_mhz")))
     return {"unit": unit, **what, **result}
