@@ -93,7 +93,8 @@ class ArrayConfig:
 
     @property
     def rollouts_per_cycle(self):
-        """Steady-state throughput: P / S rollouts per clock cycle."""
+        """Steady-state throughput of the spatial array: P / S rollouts per clock cycle (a folded one
+        takes II times longer: :attr:`hw.rollout.timing.ArrayTiming.rollouts_per_cycle`)."""
         return self.pipelines / self.stage_size
 
     @property

@@ -138,10 +138,15 @@ def _simulate(dp, streamed, static):
     return {g: np.array(v, dtype=np.uint32) for g, v in out.items()}
 
 
-@pytest.mark.parametrize("units", [(1, 1, 1), (2, 1, 1), (3, 2, 2)])
-def test_tiny_graph_amaranth_sim(units):
+@pytest.mark.parametrize("units, ii", [((1, 1, 1), None), ((2, 1, 1), None), ((3, 2, 2), None), ((3, 2, 2), 5)])
+def test_tiny_graph_amaranth_sim(units, ii):
+    """Bit-exact, at the resource bound and at a larger II (as the array folds its terminal stage)."""
     graph = trace(_tiny, {"x": 3, "p": 1}, static=("p",))
-    dp = FoldedDatapath(graph, budget(units), latencies={"add": 3, "sub": 3, "lt": 2, "le": 2, "eq": 2})
+    dp = FoldedDatapath(graph, budget(units), latencies={"add": 3, "sub": 3, "lt": 2, "le": 2, "eq": 2}, ii=ii)
+    assert dp.ii == (ii or dp.ii_bound)
+    if ii is not None:
+        with pytest.raises(ValueError, match=f"integer >= the resource bound {dp.ii_bound}, not 1"):
+            FoldedDatapath(graph, budget(units), latencies={"add": 3, "sub": 3, "lt": 2, "le": 2, "eq": 2}, ii=1)
     rng = np.random.default_rng(list(units))
     x = rng.normal(0, 2, size=(40, 3)).astype(np.float32).view(np.uint32)
     x[::7, 1] = 0x7FA00001                                            # a signalling NaN passed through

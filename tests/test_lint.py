@@ -5,7 +5,7 @@ import re
 
 import pytest
 
-from hw.config import ArrayConfig
+from hw.config import ArrayConfig, Fold
 from hw.emit import port_stub
 from hw.fp import MAX_LATENCY, OPS
 from hw.rollout import build_array
@@ -33,9 +33,10 @@ def test_float_cores_lint_clean(fp_cores):
     assert report.count == 0, report.summary()
 
 
-@pytest.mark.parametrize("model", ["quadrotor", "double_integrator"])
-def test_small_array_lint_clean(model, tmp_path):
-    design = build_array(ArrayConfig(pipelines=2, horizon=4, stage_size=2, max_rollouts=8, model=model))
+@pytest.mark.parametrize("model, fold", [("quadrotor", None), ("double_integrator", None),
+                                         ("double_integrator", Fold(addsub=4, mul=4, cmp=0))])
+def test_small_array_lint_clean(model, fold, tmp_path):
+    design = build_array(ArrayConfig(pipelines=2, horizon=4, stage_size=2, max_rollouts=8, model=model, fold=fold))
     files = design.library.write(tmp_path)
     report = lint_modules(files, memory_limit_bytes=STUBBED_MEMORY_BYTES)
     assert report.modules == list(design.library.texts)            # each distinct module, once
