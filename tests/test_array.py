@@ -24,10 +24,12 @@ SHAPES = {
     "p1_h25_s5": ArrayConfig(pipelines=1, horizon=25, stage_size=5, max_rollouts=32),  # paper horizon
 }
 # Folded arrays (datapaths on shared units, cores at their maximum latency): a quadrotor stage that
-# recirculates (S = 2, II = 21) and two pipelines of plain stages (S = 1, II = 11).
+# recirculates (S = 2, II = 21), and two pipelines of plain double-integrator stages (S = 1, II = 11;
+# the quadrotor's build would cost another ~2 minutes).
 FOLDED = {
     "p1_h4_s2_f4_4_1": ArrayConfig(pipelines=1, horizon=4, stage_size=2, max_rollouts=16, fold=Fold(4, 4, 1)),
-    "p2_h4_s1_f8_8_1": ArrayConfig(pipelines=2, horizon=4, stage_size=1, max_rollouts=8, fold=Fold(8, 8, 1)),
+    "p2_h4_s1_di_f2_2_0": ArrayConfig(pipelines=2, horizon=4, stage_size=1, max_rollouts=8, model="double_integrator",
+                                      fold=Fold(2, 2, 0)),
 }
 SHAPES.update(FOLDED)
 HOVER = np.array([0.1, -0.2, 0.3, 0, 0, 0, 1, 0, 0, 0, 0.05, 0, 0], dtype=np.float32)
@@ -43,6 +45,25 @@ def params(seed=0):
     rng = np.random.default_rng(seed)
     target = rng.uniform(-0.5, 0.5, 3)
     return CostParams.default(tuple(target)).with_box(target - 0.3, target + 0.1, 50.0 + seed)
+
+
+class Words:
+    """Parameters of any model for the engines: ``to_vector()`` of fixed float32 words."""
+
+    def __init__(self, words):
+        self.words = words
+
+    def to_vector(self):
+        return self.words
+
+
+def any_batch(cfg, n, seed):
+    """``(x0, U, params)``: the quadrotor problem above, or random values for another model."""
+    if cfg.model == "quadrotor":
+        return HOVER, batch(cfg, n, seed), params(seed)
+    model, rng = cfg.build_model(), np.random.default_rng(seed)
+    return (rng.normal(0, 1, model.nx).astype(np.float32), rng.normal(0, 1, (n, cfg.horizon, model.nu)).astype(np.float32),
+            Words(rng.uniform(0.1, 2.0, model.params.size).astype(np.float32)))
 
 
 def check(engine, cfg, x0, u, p, record_property=None):
@@ -87,10 +108,10 @@ def test_folded_shapes_bit_exact_with_back_pressure(engines, name, record_proper
     engine = engines(name, ready_probability=0.3)
     assert engine.design.ii > 1 and engine.design.top.endswith(cfg.fold_tag)
     for n in sorted({1, cfg.pipelines + 1, cfg.max_rollouts - 1, cfg.max_rollouts}):
-        check(engine, cfg, HOVER, batch(cfg, n, seed=n), params(n), record_property)
-    nan_x0 = HOVER.copy()
-    nan_x0[3] = np.float32(np.nan)
-    assert np.isnan(check(engine, cfg, nan_x0, batch(cfg, 5, 5), params(5), record_property)).all()
+        check(engine, cfg, *any_batch(cfg, n, seed=n), record_property)
+    x0, u, p = any_batch(cfg, 5, seed=5)
+    x0[3] = np.float32(np.nan)
+    assert np.isnan(check(engine, cfg, x0, u, p, record_property)).all()
 
 
 @SMALL_GROUP

@@ -500,6 +500,7 @@ def test_schedule_cycles_formula_spatial(bench):
     """The spatial schedule: the cycle of the last cost is the formula's, N = 1, 3, NMAX."""
     seen = check_schedule_cycles(bench, CFG, [(1, 0), (3, 0), (NMAX, 0)])
     assert {wait for _, wait, _ in seen} == {0}
+    assert array_timing(CFG) == bench.built.timing            # the figures without building the array
 
 
 def test_folded_schedule_cycles_formula(folded_bench):

@@ -8,8 +8,8 @@ the default hook builds every component in place, so ``amaranth.sim`` can run th
 
 from dataclasses import dataclass
 
-from hw.dataflow import Datapath, FoldedDatapath, ii_bound
-from hw.fp import MAX_LATENCY, core_name, make_core
+from hw.dataflow import CORE_OPS, Datapath, FoldedDatapath, ii_bound, modulo_schedule, schedule
+from hw.fp import MAX_LATENCY, core_name, make_core, resolve_latency
 from hw.kernel import trace_stages
 
 from .array import RolloutArray, check_widths
@@ -60,12 +60,24 @@ def _compiler(cfg, rollout_graph, terminal_graph, latencies, core):
 
 def array_timing(cfg, latencies=None):
     """The :class:`~.timing.ArrayTiming` of the array :func:`assemble_array` builds for ``cfg``, from the
-    datapaths' schedules alone (nothing elaborated: well under a second for the quadrotor)."""
+    datapaths' schedules alone (no component is built: well under a second for the quadrotor)."""
     rollout_graph, terminal_graph = trace_stages(cfg.build_model())
-    compile_graph, ii = _compiler(cfg, rollout_graph, terminal_graph, latencies, make_core)
-    rollout, terminal = compile_graph(rollout_graph), compile_graph(terminal_graph)
-    return ArrayTiming(cfg.pipelines, cfg.horizon, cfg.stage_size, ii, rollout.latency, terminal.latency,
-                       max(rollout.static_settle_cycles, terminal.static_settle_cycles))
+    if cfg.fold is None:
+        resolved = {op: resolve_latency(op, (latencies or {}).get(op)) for op in CORE_OPS}
+        figures = []
+        for graph in (rollout_graph, terminal_graph):
+            ready, _, settle = schedule(graph, resolved)
+            figures.append((max((ready[i] for idx in graph.outputs.values() for i in idx if ready[i] is not None),
+                                default=0), settle))
+        ii = 1
+    else:
+        ii = max(ii_bound(rollout_graph, cfg.fold.budget), ii_bound(terminal_graph, cfg.fold.budget))
+        folded = {**MAX_LATENCY, **(latencies or {})}
+        figures = [(modulo_schedule(graph, cfg.fold.budget, folded, ii).latency, 0)
+                   for graph in (rollout_graph, terminal_graph)]
+    (rollout, rollout_settle), (terminal, terminal_settle) = figures
+    return ArrayTiming(cfg.pipelines, cfg.horizon, cfg.stage_size, ii, rollout, terminal,
+                       max(rollout_settle, terminal_settle))
 
 
 def assemble_array(cfg, model, latencies=None, instance=inline, name=None):
