@@ -44,8 +44,11 @@ def main(argv=None):
     args = ap.parse_args(argv)
     if args.rollouts < 1:
         raise SystemExit(f"--rollouts must be >= 1, not {args.rollouts}")
-    configs = [ArrayConfig(pipelines=p, horizon=k * s, stage_size=s, max_rollouts=max(args.rollouts, p), fold=args.fold)
-               for p, k, s in args.shapes]                                # every shape checked before any build
+    try:                                                                  # every shape checked before any build
+        configs = [ArrayConfig(pipelines=p, horizon=k * s, stage_size=s, max_rollouts=max(args.rollouts, p),
+                               fold=args.fold) for p, k, s in args.shapes]
+    except (TypeError, ValueError) as error:
+        raise SystemExit(f"array_bench: {error}") from None
     rng = np.random.default_rng(0)
     rows = ["| P | K | S | fold | II | N | cycles / batch (schedule) | rollouts / cycle (measured, P/(S II)) | "
             "Verilator build s | simulated cycles / s | mismatches |", "|---|---|---|---|---|---|---|---|---|---|---|"]
