@@ -46,7 +46,9 @@ class ArrayConfig:
     fold : ``None`` (default: every stage a spatial datapath, one core per operation) or a
         :class:`Fold` budget: the rollout and terminal datapaths are folded onto that many shared
         units (:class:`hw.dataflow.FoldedDatapath`), and a stage accepts one rollout every ``S x II``
-        cycles (see :mod:`hw.rollout.timing`). Checked here against both stage graphs of the model.
+        cycles (see :mod:`hw.rollout.timing`), its cores at :data:`hw.fp.MAX_LATENCY` by default
+        (built for the clock; interleaved rollouts hide the latency). Checked here against both
+        stage graphs of the model.
 
     Raises
     ------

@@ -47,13 +47,18 @@ class AssembledArray:
                            self.terminal_latency, self.settle_cycles)
 
 
+def _folded_ii(fold, *graphs):
+    """The one initiation interval of a folded array's datapaths: the largest of their resource bounds."""
+    return max(ii_bound(graph, fold.budget) for graph in graphs)
+
+
 def _compiler(cfg, rollout_graph, terminal_graph, latencies, core):
     """``(compile(graph) -> datapath, ii)`` for ``cfg``: spatial, or folded on ``cfg.fold`` at the
     larger of the two graphs' resource bounds (see :func:`assemble_array`)."""
     fold = cfg.fold
     if fold is None:
         return lambda graph: Datapath(graph, latencies, core_factory=core), 1
-    ii = max(ii_bound(rollout_graph, fold.budget), ii_bound(terminal_graph, fold.budget))
+    ii = _folded_ii(fold, rollout_graph, terminal_graph)
     folded_latencies = {**MAX_LATENCY, **(latencies or {})}
     return lambda graph: FoldedDatapath(graph, fold.budget, folded_latencies, core_factory=core, ii=ii), ii
 
@@ -71,7 +76,7 @@ def array_timing(cfg, latencies=None):
                                 default=0), settle))
         ii = 1
     else:
-        ii = max(ii_bound(rollout_graph, cfg.fold.budget), ii_bound(terminal_graph, cfg.fold.budget))
+        ii = _folded_ii(cfg.fold, rollout_graph, terminal_graph)
         folded = {**MAX_LATENCY, **(latencies or {})}
         figures = [(modulo_schedule(graph, cfg.fold.budget, folded, ii).latency, 0)
                    for graph in (rollout_graph, terminal_graph)]

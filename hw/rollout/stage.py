@@ -52,7 +52,8 @@ class RolloutStage(wiring.Component):
     dn : Out(:class:`~.interfaces.Slot`), the slot leaving the datapath, ``loop_cycles`` after it was taken.
     sched : In(:class:`~.interfaces.Schedule`).   u : In(:class:`~.interfaces.BankWrite`).
     p : In(ArrayLayout(32, n_params)), the cost parameters.
-    loop_cycles : int, input register plus datapath latency: the recirculation period L.
+    loop_cycles : int, input register plus datapath latency (padded to a multiple of ``ii`` when
+        folded): the recirculation period L.
     """
 
     def __init__(self, datapath, latency, nx, nu, n_params, stage_size, rollouts_per_pipeline, ii=1):
