@@ -146,7 +146,7 @@ def test_tiny_graph_amaranth_sim(units, ii):
     assert dp.ii == (ii or dp.ii_bound)
     if ii is not None:
         with pytest.raises(ValueError, match=f"integer >= the resource bound {dp.ii_bound}, not 1"):
-            FoldedDatapath(graph, budget(units), latencies={"add": 3, "sub": 3, "lt": 2, "le": 2, "eq": 2}, ii=1)
+            modulo_schedule(graph, budget(units), dp.latencies, ii=1)
     rng = np.random.default_rng(list(units))
     x = rng.normal(0, 2, size=(40, 3)).astype(np.float32).view(np.uint32)
     x[::7, 1] = 0x7FA00001                                            # a signalling NaN passed through
