@@ -445,6 +445,11 @@ FOLDED = ArrayConfig(pipelines=2, horizon=2, stage_size=2, max_rollouts=6, model
                      fold=Fold(addsub=4, mul=4, cmp=0))
 
 
+# 8 + 8 units: II = 3 and a datapath latency of 74, so the loop L = 75 needs no padding at all.
+FOLDED_UNPADDED = ArrayConfig(pipelines=2, horizon=2, stage_size=2, max_rollouts=6, model="double_integrator",
+                              fold=Fold(addsub=8, mul=8, cmp=0))
+
+
 @pytest.fixture(scope="module")
 def folded_bench():
     return Bench(MODEL, FOLDED)
@@ -511,6 +516,15 @@ def test_folded_schedule_cycles_formula(folded_bench):
     assert array_timing(FOLDED) == built.timing              # the figures without building the array
     seen = check_schedule_cycles(folded_bench, FOLDED, [(1, 0), (5, 1), (FOLDED.max_rollouts, 3), (2, 2)])
     assert len({wait for _, wait, _ in seen}) >= 3
+
+
+def test_folded_unpadded_loop_schedule_cycles():
+    """A folded stage whose loop needs no padding (L = latency + 1 is a multiple of II = 3): golden,
+    and the cycles the formula's, for starts on different phases."""
+    bench = Bench(MODEL, FOLDED_UNPADDED)
+    assert (bench.built.ii, bench.built.loop_cycles, bench.built.rollout_latency) == (3, 75, 74)
+    seen = check_schedule_cycles(bench, FOLDED_UNPADDED, [(6, 0), (3, 1)])
+    assert len({wait for _, wait, _ in seen}) >= 2
 
 
 def test_folded_back_pressure_and_refusals(folded_bench):
