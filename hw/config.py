@@ -7,7 +7,10 @@ from dataclasses import asdict, dataclass
 from hw.kernel import MODELS, get_model
 from hw.kernel.quadrotor import QuadrotorParams
 
-__all__ = ["ArrayConfig", "DEFAULT_VEHICLE", "Fold", "vehicle_hash"]
+__all__ = ["ArrayConfig", "DEFAULT_VEHICLE", "Fold", "vehicle_hash", "SAMPLING_SOURCES"]
+
+#: Where a batch's inputs come from: streamed by the host, or drawn in the stages (:mod:`hw.kernel.sampling`).
+SAMPLING_SOURCES = ("host", "onchip")
 
 #: The vehicle of a configuration that names none (the AscTec Hummingbird, see :class:`QuadrotorParams`).
 DEFAULT_VEHICLE = QuadrotorParams()
@@ -43,12 +46,16 @@ class ArrayConfig:
         constants (so into the RTL) and flown by the host's plant. Only a model with a
         ``vehicle_type`` takes one; for the others (the double integrator, whose constants are fixed
         in its class) it must stay :data:`DEFAULT_VEHICLE`, and it means nothing.
+    sampling : ``"host"`` (the host streams N x H x nu inputs) or ``"onchip"`` (the host sends the
+        nominal H x nu and the sampling parameters; every stage draws u = clip(nominal + sigma *
+        eps, u_min, u_max) itself, see :mod:`hw.kernel.sampling`).
 
     Raises
     ------
     ValueError
-        A shape value is not a positive integer, S does not divide H, the model is unknown, or a
-        non-default vehicle is given to a model without vehicle parameters.
+        A shape value is not a positive integer, S does not divide H, the model is unknown, a
+        non-default vehicle is given to a model without vehicle parameters, or ``sampling`` is not
+        one of :data:`SAMPLING_SOURCES`.
     TypeError
         The vehicle is not of the model's vehicle type.
     """
@@ -59,8 +66,12 @@ class ArrayConfig:
     max_rollouts: int = 256
     model: str = "quadrotor"
     vehicle: QuadrotorParams = DEFAULT_VEHICLE
+    sampling: str = "host"
 
     def __post_init__(self):
+        if self.sampling not in SAMPLING_SOURCES:
+            raise ValueError(f"ArrayConfig sampling {self.sampling!r} unknown; expected one of "
+                             f"{', '.join(SAMPLING_SOURCES)}")
         for name in ("pipelines", "horizon", "stage_size", "max_rollouts"):
             _positive_int(name, getattr(self, name))
         if self.horizon % self.stage_size:
@@ -98,8 +109,9 @@ class ArrayConfig:
     @property
     def tag(self):
         """Short deterministic name, e.g. ``p2_h6_s3_n64_quadrotor`` (``..._quadrotor_v3f2a9c1e`` for a
-        non-default vehicle, see :attr:`model_tag`)."""
-        return f"p{self.pipelines}_h{self.horizon}_s{self.stage_size}_n{self.max_rollouts}_{self.model_tag}"
+        non-default vehicle, see :attr:`model_tag`), ``..._onchip`` with on-chip sampling."""
+        tag = f"p{self.pipelines}_h{self.horizon}_s{self.stage_size}_n{self.max_rollouts}_{self.model_tag}"
+        return tag + ("_onchip" if self.sampling == "onchip" else "")
 
     def build_model(self):
         """The kernel this array computes: the model, built for this configuration's vehicle."""
