@@ -9,6 +9,8 @@ from hw.config import ArrayConfig
 from hw.engine_protocol import EngineBase, check_batch
 from hw.kernel.golden import rollout_costs
 
+from .mppi.onchip import SamplingParams, onchip_inputs
+
 __all__ = ["GoldenEngine", "check_batch"]
 
 
@@ -25,3 +27,12 @@ class GoldenEngine(EngineBase):
         """J (N,) float32 for x0 (nx,) float32, U (N, H, nu) float32 and params (see :mod:`hw.engine_protocol`)."""
         x0, u_seq, p = self.check_batch(x0, u_seq, params)
         return rollout_costs(self.model, x0, u_seq, p)
+
+    def costs_sampled(self, x0, nominal, sp, params, n):
+        """J (n,) float32 of the n rollouts an on-chip sampling array draws around ``nominal`` (H, nu)
+        float32 with ``sp`` (:class:`host.mppi.SamplingParams`): :meth:`costs` of :func:`onchip_inputs`.
+        Works for any ``cfg`` (the inputs do not depend on the shape or the sampling source)."""
+        if not isinstance(sp, SamplingParams):
+            raise TypeError(f"sp must be a host.mppi.SamplingParams, not {type(sp).__name__}")
+        x0, nominal, _, _, n = self.check_sampled_batch(x0, nominal, sp, params, n)
+        return self.costs(x0, onchip_inputs(self.cfg, sp, nominal, n), params)

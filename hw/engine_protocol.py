@@ -14,6 +14,14 @@ Amaranth) so that ``host`` and ``sim`` both import it and ``sim`` never imports 
         :class:`~hw.kernel.model.ParamLayout` order (e.g. :class:`host.mppi.CostParams`).
     J : (N,) float32, NaNs canonical (``0x7FC00000``).
 
+``costs_sampled(x0, nominal, sp, params, n) -> J`` (on-chip sampling, :mod:`hw.kernel.sampling`)
+
+    nominal : (H, nu) float32, finite: the centre the stages sample around.
+    sp : the sampling parameters (:class:`host.mppi.SamplingParams`), anything with ``words() ->
+        (2 + 3 nu,) uint32`` (seed, batch, sigma, u_min, u_max as float32 bits).
+    n : the batch size, 1 <= n <= cfg.max_rollouts.
+    J : (n,) float32, bit for bit the costs of the inputs :func:`host.mppi.onchip_inputs` gives.
+
 A bad batch raises (``TypeError`` for a wrong dtype, ``ValueError`` for a wrong shape) before any
 work. An engine is a context manager; ``close()`` releases what it holds (the simulator process).
 """
@@ -25,7 +33,7 @@ import numpy as np
 from hw.config import ArrayConfig
 from hw.kernel.model import Model
 
-__all__ = ["CostVector", "Engine", "EngineBase", "check_batch"]
+__all__ = ["CostVector", "Engine", "EngineBase", "check_batch", "check_nominal", "check_sampled_batch"]
 
 
 class CostVector(Protocol):
@@ -82,6 +90,39 @@ def check_batch(cfg: ArrayConfig, model: Model, x0, u_seq, params: CostVector):
     return x0, u_seq, p
 
 
+def check_nominal(cfg: ArrayConfig, nominal, nu: int):
+    """``nominal`` as the chip takes it: an (H, nu) float32 array of finite values, else an error naming it."""
+    if not isinstance(nominal, np.ndarray):
+        raise TypeError(f"nominal must be a numpy float32 array of shape ({cfg.horizon}, {nu}), "
+                        f"not {type(nominal).__name__}")
+    if nominal.dtype != np.float32:
+        raise TypeError(f"nominal must be float32, not {nominal.dtype}")
+    if nominal.shape != (cfg.horizon, nu):
+        raise ValueError(f"nominal must have shape ({cfg.horizon}, {nu}), not {nominal.shape}")
+    if not np.all(np.isfinite(nominal)):
+        bad = tuple(np.argwhere(~np.isfinite(nominal))[0])
+        raise ValueError(f"nominal[{bad[0]}, {bad[1]}] = {float(nominal[bad])!r} is not finite")
+    return np.ascontiguousarray(nominal)
+
+
+def check_sampled_batch(cfg: ArrayConfig, model: Model, x0, nominal, sp, params: CostVector, n):
+    """Validate one on-chip sampled batch; returns ``(x0, nominal, sampling words, p, n)``.
+
+    Raises ``TypeError`` / ``ValueError`` naming the bad argument (see the module docstring).
+    """
+    x0, _, p = check_batch(cfg, model, x0, np.zeros((1, cfg.horizon, model.nu), np.float32), params)
+    nominal = check_nominal(cfg, nominal, model.nu)
+    if not hasattr(sp, "words"):
+        raise TypeError(f"sp must have words() (e.g. host.mppi.SamplingParams), not {type(sp).__name__}")
+    words = np.asarray(sp.words())
+    if words.dtype != np.uint32 or words.shape != (2 + 3 * model.nu,):
+        raise ValueError(f"sp.words() must be {2 + 3 * model.nu} uint32 for model {model.name!r} "
+                         f"({model.nu} inputs), not {words.shape} {words.dtype}")
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or not 1 <= n <= cfg.max_rollouts:
+        raise ValueError(f"n = {n!r} rollouts; this array takes 1 to {cfg.max_rollouts}")
+    return x0, nominal, words, p, int(n)
+
+
 class EngineBase:
     """What every engine shares: its configuration, the model built from it (with the configuration's
     vehicle), the batch check and the context-manager protocol.
@@ -100,6 +141,10 @@ class EngineBase:
     def check_batch(self, x0, u_seq, params):
         """:func:`check_batch` against this engine's configuration and model."""
         return check_batch(self.cfg, self.model, x0, u_seq, params)
+
+    def check_sampled_batch(self, x0, nominal, sp, params, n):
+        """:func:`check_sampled_batch` against this engine's configuration and model."""
+        return check_sampled_batch(self.cfg, self.model, x0, nominal, sp, params, n)
 
     def close(self):
         """Release what the engine holds (nothing here)."""

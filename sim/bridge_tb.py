@@ -2,8 +2,9 @@
 
 Connects to the :class:`sim.engines.RTLEngine` listening at ``BRIDGE_ADDRESS`` (a Unix socket,
 ``multiprocessing.connection`` framing, key ``BRIDGE_AUTHKEY``), then for every ``batch`` message
-drives the array's host protocol (see :mod:`hw.rollout.array`): write N, x0 and p; stream the N
-input sequences (one beat per rollout); pulse ``start``; collect (index, J) from ``o_cost`` with the requested back-pressure until
+drives the array's host protocol (see :mod:`hw.rollout.array`): write N, x0, p (and any further
+``writes``, e.g. the on-chip sampling words); stream the N input sequences (one beat per rollout;
+on-chip sampling: the one nominal beat); pulse ``start``; collect (index, J) from ``o_cost`` with the requested back-pressure until
 ``done``; reply with what it saw. A ``quit`` message ends the simulation.
 
 Signals are driven and sampled at the falling clock edge.
@@ -21,6 +22,7 @@ from cocotb.triggers import FallingEdge
 async def run_batch(dut, edge, msg):
     n_addr, n = msg["n_addr"], msg["n"]
     writes = [(n_addr, n)] + list(enumerate(msg["x0"])) + [(len(msg["x0"]) + k, v) for k, v in enumerate(msg["p"])]
+    writes += [tuple(w) for w in msg.get("writes", [])]          # on-chip sampling: the sampling words
     for addr, value in writes:
         dut.cfg_we.value = 1
         dut.cfg_addr.value = addr

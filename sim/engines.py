@@ -60,6 +60,9 @@ class RTLEngine(EngineBase):
 
     def __init__(self, cfg=ArrayConfig(), simulator="verilator", ready_probability=1.0, seed=0, bus="native"):
         check_simulator(simulator)
+        if bus == "axi" and getattr(cfg, "sampling", "host") == "onchip":
+            raise ValueError("bus='axi' with on-chip sampling is not built yet (the AXI top expects N input beats); "
+                             "use bus='native'")
         if not 0 < ready_probability <= 1:
             raise ValueError(f"ready_probability must be in (0, 1], not {ready_probability!r}")
         if bus not in BUSES:
@@ -112,22 +115,26 @@ class RTLEngine(EngineBase):
             raise RuntimeError(f"{self.simulator} simulation of {self.design.top} died ({error!r}, "
                                f"{self._sim_error!r}); log: {self._log}") from None
 
-    def run_batch(self, x0, u_seq, params, extra_u=None, poke_while_busy=None):
+    def run_batch(self, x0, u_seq, params, extra_u=None, poke_while_busy=None, n=None, writes=()):
         """Drive one batch; returns the bridge's raw reply (index, cost bits, cycles, error flags).
 
         ``extra_u``: (M, H, nu) input sequences sent after the N announced ones; ``poke_while_busy``: the
         cycle after start at which to pulse start, a register write and an input beat together.
+        ``n``: the N written (default: one rollout per beat of ``u_seq``); ``writes``: (address, uint32)
+        register writes after p (on-chip sampling: ``u_seq`` is the one nominal beat, ``writes`` the
+        sampling words).
         """
         if self.bus == "axi" and (extra_u is not None or poke_while_busy is not None):
             raise ValueError("extra_u and poke_while_busy test the native protocol; the AXI top refuses those "
                              "operations itself (see tests/test_axi.py)")
         x0 = np.asarray(x0, dtype=np.float32)
         u_seq = np.asarray(u_seq, dtype=np.float32)
-        n = u_seq.shape[0]
+        n = u_seq.shape[0] if n is None else n
         self._seed += 1
         msg = {"cmd": "batch", "n": n, "n_addr": self.design.n_addr,
                "x0": x0.view(np.uint32).tolist(), "p": params.to_vector().view(np.uint32).tolist(),
-               "u": _pack_rows(u_seq.reshape(n, -1).view(np.uint32)),          # one beat per rollout
+               "writes": [list(w) for w in writes],
+               "u": _pack_rows(u_seq.reshape(u_seq.shape[0], -1).view(np.uint32)),   # one beat per rollout
                "ready_probability": self.ready_probability, "seed": self._seed,
                "cycle_limit": 4 * self.design.batch_cycles(n) + 4 * n + 1000}
         if poke_while_busy is not None:
@@ -139,9 +146,27 @@ class RTLEngine(EngineBase):
 
     def costs(self, x0, u_seq, params):
         """J (N,) float32 for x0 (nx,) float32, U (N, H, nu) float32 and params (see :mod:`hw.engine_protocol`)."""
+        if self.cfg.sampling == "onchip":
+            raise ValueError(f"{self.design.top} samples its inputs on chip: call costs_sampled(x0, nominal, sp, "
+                             "params, n), not costs(x0, U, params)")
         x0, u_seq, _ = self.check_batch(x0, u_seq, params)
-        reply = self.run_batch(x0, u_seq, params)
-        n = u_seq.shape[0]
+        return self._costs(self.run_batch(x0, u_seq, params), u_seq.shape[0])
+
+    def costs_sampled(self, x0, nominal, sp, params, n):
+        """J (n,) float32 of the n rollouts the array samples itself around ``nominal`` (H, nu) float32
+        with ``sp`` (seed, batch, sigma, u_min, u_max: anything with ``words()``, e.g.
+        :class:`host.mppi.SamplingParams`); see :mod:`hw.engine_protocol`. Over the bus go N, x0, p,
+        the 2 + 3 nu sampling words and one beat, the nominal; n costs come back."""
+        if self.cfg.sampling != "onchip":
+            raise ValueError(f"{self.design.top} takes its inputs from the host: build it with "
+                             "ArrayConfig(sampling='onchip') for costs_sampled")
+        x0, nominal, words, p, n = self.check_sampled_batch(x0, nominal, sp, params, n)
+        reply = self.run_batch(x0, nominal[None], params, n=n,
+                               writes=[(self.design.sampling_addr + k, int(w)) for k, w in enumerate(words)])
+        return self._costs(reply, n)
+
+    def _costs(self, reply, n):
+        """J (n,) float32 from a bridge reply, after checking its error flags and indices."""
         if "error_message" in reply or reply["error"]:
             raise RuntimeError(f"{self.design.top}: {reply.get('error_message', '')} error flags {reply['error']:#x}")
         index = np.asarray(reply["index"], dtype=np.int64)

@@ -12,11 +12,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from hw.engine_protocol import check_nominal
 from hw.kernel import MODELS
 from hw.kernel.noise import STEP_LIMIT
 from hw.kernel.sampling import sampled_inputs
 
-__all__ = ["SamplingParams", "onchip_inputs", "check_nominal", "COUNTER_LIMIT"]
+__all__ = ["SamplingParams", "onchip_inputs", "COUNTER_LIMIT"]
 
 #: seed and batch are uint32 key words of the generator: 0 <= value < 2^32.
 COUNTER_LIMIT = 1 << 32
@@ -114,23 +115,6 @@ class SamplingParams:
         return SamplingParams(self.seed, batch, self.sigma, self.u_min, self.u_max, self.color)
 
 
-def check_nominal(cfg, nominal, nu):
-    """``nominal`` as the chip takes it: an (H, nu) float32 array of finite values, else an error naming it."""
-    if not isinstance(nominal, np.ndarray):
-        raise TypeError(f"nominal must be a numpy float32 array of shape ({cfg.horizon}, {nu}), "
-                        f"not {type(nominal).__name__}")
-    if nominal.dtype != np.float32:
-        raise TypeError(f"nominal must be float32, not {nominal.dtype}")
-    if nominal.shape != (cfg.horizon, nu):
-        raise ValueError(f"nominal must have shape ({cfg.horizon}, {nu}), not {nominal.shape}")
-    if not np.all(np.isfinite(nominal)):
-        bad = np.argwhere(~np.isfinite(nominal))[0]
-        raise ValueError(f"nominal[{bad[0]}, {bad[1]}] = {float(nominal[tuple(bad)])!r} is not finite")
-    if cfg.horizon >= STEP_LIMIT:
-        raise ValueError(f"horizon {cfg.horizon} outside the generator's step range [0, {STEP_LIMIT})")
-    return np.ascontiguousarray(nominal)
-
-
 def onchip_inputs(cfg, sp, nominal, n):
     """The inputs an on-chip sampling array draws for rollouts 0 .. n-1: (n, H, nu) float32, bit for bit.
 
@@ -152,6 +136,8 @@ def onchip_inputs(cfg, sp, nominal, n):
     if sp.nu != nu:
         raise ValueError(f"SamplingParams has {sp.nu} channels; model {cfg.model!r} has {nu} inputs")
     nominal = check_nominal(cfg, nominal, nu)
+    if cfg.horizon >= STEP_LIMIT:
+        raise ValueError(f"horizon {cfg.horizon} outside the generator's step range [0, {STEP_LIMIT})")
     if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or not 1 <= n <= cfg.max_rollouts:
         raise ValueError(f"n = {n!r} rollouts; this array takes 1 to {cfg.max_rollouts}")
     f32 = lambda values: np.asarray(values, dtype=np.float32)

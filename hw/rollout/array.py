@@ -19,6 +19,11 @@ Host protocol (all on the rising clock edge, ``sync`` domain):
    (``ERR_START``). Register writes or inputs while busy are ignored and set error bit 2
    (``ERR_BUSY``). Error bits are sticky until N is written.
 
+On-chip sampling (``cfg.sampling == "onchip"``): after N come the sampling registers (seed, batch,
+sigma, u_min, u_max: :attr:`RolloutArray.sampling_addr` onwards, see :mod:`.regfile`), and the batch's
+inputs are **one** beat on ``i_u``, the nominal sequence (same layout), which lands in every
+pipeline's stages; each stage draws its rollouts' inputs from it. A start needs that one beat.
+
 Parameter settling: values the datapaths compute from parameters alone need
 ``settle_cycles`` (:attr:`hw.dataflow.Datapath.static_settle_cycles`, the larger of the rollout and
 the terminal datapath) cycles after a write of p. A start accepted sooner **waits**: ``busy``
@@ -51,10 +56,15 @@ __all__ = ["RolloutArray", "output_layout", "check_widths", "ERR_START", "ERR_OV
 ERR_START, ERR_OVERFLOW, ERR_BUSY = 1, 2, 4
 
 
-def check_widths(cfg, nx, n_params):
+def sampling_words(cfg, nu):
+    """Sampling registers of ``cfg``: 2 + 3 * nu with on-chip sampling (seed, batch, sigma, u_min, u_max), else 0."""
+    return 2 + 3 * nu if cfg.sampling == "onchip" else 0
+
+
+def check_widths(cfg, nx, n_params, nu=0):
     """Raise ``ValueError`` naming the numbers if NMAX or the register count exceed their fields."""
     check_index_bits(cfg.max_rollouts, cfg.pipelines)
-    check_address_bits(nx, n_params)
+    check_address_bits(nx, n_params, sampling_words(cfg, nu))
 
 
 class RolloutArray(wiring.Component):
@@ -75,7 +85,7 @@ class RolloutArray(wiring.Component):
     """
 
     def __init__(self, cfg, pipelines, nx, nu, n_params, loop_cycles, rollouts_per_pipeline, settle_cycles=0):
-        check_widths(cfg, nx, n_params)
+        check_widths(cfg, nx, n_params, nu)
         if len(pipelines) != cfg.pipelines:
             raise ValueError(f"{len(pipelines)} pipelines given for an array of P = {cfg.pipelines}")
         self.cfg = cfg
@@ -85,6 +95,8 @@ class RolloutArray(wiring.Component):
         self.rpp = rollouts_per_pipeline
         self.settle_cycles = settle_cycles
         self.n_addr = nx + n_params
+        self.sampling_addr = self.n_addr + 1          # first sampling register (on-chip sampling)
+        self.n_sampling = sampling_words(cfg, nu)
         self.idx_bits = index_bits(rollouts_per_pipeline)
         super().__init__({
             "cfg_we": In(1), "cfg_addr": In(ADDR_BITS), "cfg_data": In(32), "start": In(1),
@@ -96,8 +108,11 @@ class RolloutArray(wiring.Component):
     def elaborate(self, platform):
         m = Module()
         cfg, P, R = self.cfg, self.cfg.pipelines, self.rpp
-        m.submodules.regs = regs = RegisterFile(self.nx, self.n_params, cfg.max_rollouts, self.settle_cycles)
-        m.submodules.loader = loader = InputLoader(self.nu, cfg.horizon, P, R, cfg.max_rollouts)
+        onchip = self.n_sampling > 0
+        m.submodules.regs = regs = RegisterFile(self.nx, self.n_params, cfg.max_rollouts, self.settle_cycles,
+                                                self.n_sampling)
+        m.submodules.loader = loader = InputLoader(self.nu, cfg.horizon, P, R, cfg.max_rollouts,
+                                                   1 if onchip else None)
         m.submodules.scheduler = sched = Scheduler(P, cfg.stage_size, self.loop_cycles, R, cfg.max_rollouts)
         m.submodules.arbiter = arbiter = CostArbiter(P, self.idx_bits, cfg.max_rollouts)
         for q, pipe in enumerate(self._pipes):
@@ -131,7 +146,10 @@ class RolloutArray(wiring.Component):
         wiring.connect(m, sched.sched, *(pipe.sched for pipe in self._pipes))
         for q, pipe in enumerate(self._pipes):
             wiring.connect(m, sched.feeds[q], pipe.feed)
-            m.d.comb += [pipe.u.we.eq(loader.bank.we & (loader.target == q)), pipe.u.addr.eq(loader.bank.addr),
-                         pipe.u.data.eq(loader.bank.data)]
+            mine = loader.bank.we if onchip else loader.bank.we & (loader.target == q)    # the nominal: all
+            m.d.comb += [pipe.u.we.eq(mine), pipe.u.addr.eq(loader.bank.addr), pipe.u.data.eq(loader.bank.data)]
+            if onchip:
+                words = regs.sampling.as_value()
+                m.d.comb += [pipe.sampling.key.eq(words[:64]), pipe.sampling.sp.eq(words[64:]), pipe.q.eq(q)]
             wiring.connect(m, pipe.o_cost, arbiter.i_costs[q])
         return m

@@ -11,6 +11,7 @@ from dataclasses import dataclass
 from hw.dataflow import Datapath
 from hw.fp import core_name, make_core
 from hw.kernel import trace_stages
+from hw.kernel.sampling import trace_sampled_stage
 
 from .array import RolloutArray, check_widths
 from .interfaces import index_bits
@@ -44,11 +45,16 @@ def assemble_array(cfg, model, latencies=None, instance=inline, name=None):
     ``instance(name, build, separate=False)`` returns the component of module ``name``; ``build()``
     makes a new one. ``name`` prefixes the module names (default ``model.name``; the emitter passes
     :attr:`hw.config.ArrayConfig.model_tag`, which carries the vehicle's hash). Widths are checked
-    (:func:`~.array.check_widths`) before anything is built.
+    (:func:`~.array.check_widths`) before anything is built. With ``cfg.sampling == "onchip"`` the
+    rollout datapath is the sampled graph (:func:`hw.kernel.sampling.trace_sampled_stage`) and the
+    stage and pipeline modules are the on-chip ones (``..._onchip_..._p<P>``: they hold P).
     """
     name = name or model.name
-    check_widths(cfg, model.nx, model.params.size)
+    check_widths(cfg, model.nx, model.params.size, model.nu)
     rollout_graph, terminal_graph = trace_stages(model)
+    onchip = cfg.sampling == "onchip"
+    if onchip:
+        rollout_graph = trace_sampled_stage(model)
     core = lambda op, latency: instance(core_name(op, latency), lambda: make_core(op, latency))
 
     def datapaths(graph):
@@ -64,20 +70,24 @@ def assemble_array(cfg, model, latencies=None, instance=inline, name=None):
     idx = index_bits(R)
     settle = max(rollout_dp.static_settle_cycles, terminal_dp.static_settle_cycles)
 
+    P = cfg.pipelines
+    rollout_name = f"{name}_sampled_rollout_dp" if onchip else f"{name}_rollout_dp"
+    suffix = f"_onchip_p{P}" if onchip else ""
+
     def make_stage():
-        dp = instance(f"{name}_rollout_dp", make_rollout_dp, separate=True)
-        return RolloutStage(dp, rollout_dp.latency, nx, nu, n_p, S, R)
+        dp = instance(rollout_name, make_rollout_dp, separate=True)
+        return RolloutStage(dp, rollout_dp.latency, nx, nu, n_p, S, R, P if onchip else None)
 
     def make_terminal():
         dp = instance(f"{name}_terminal_dp", make_terminal_dp, separate=True)
         return TerminalStage(dp, terminal_dp.latency, nx, n_p, idx)
 
     def make_pipeline():
-        stages = [instance(f"{name}_stage_s{S}_r{R}", make_stage) for _ in range(K)]
+        stages = [instance(f"{name}_stage_s{S}_r{R}{suffix}", make_stage) for _ in range(K)]
         terminal = instance(f"{name}_terminal_r{R}", make_terminal)
-        return Pipeline(stages, terminal, nx, nu, n_p, idx, S, R)
+        return Pipeline(stages, terminal, nx, nu, n_p, idx, S, R, onchip)
 
-    pipes = [instance(f"{name}_pipeline_k{K}_s{S}_r{R}", make_pipeline) for _ in range(cfg.pipelines)]
+    pipes = [instance(f"{name}_pipeline_k{K}_s{S}_r{R}{suffix}", make_pipeline) for _ in range(cfg.pipelines)]
     loop = rollout_dp.latency + 1
     array = RolloutArray(cfg, pipes, nx, nu, n_p, loop, R, settle)
     return AssembledArray(array, rollout_dp.latency, terminal_dp.latency, loop, R, settle)

@@ -37,6 +37,8 @@ class ArrayDesign:
     settle_cycles: int = 0        # the most a start waits for the parameters to settle
     axi_top: str = ""             # the AXI4-Lite / AXI4-Stream top around ``top`` (:mod:`hw.bus.top`)
     regmap: object = None         # its :class:`hw.bus.RegisterMap`
+    sampling_addr: int = 0        # on-chip sampling: register address of the first sampling word
+    n_sampling: int = 0           # on-chip sampling: sampling words (0: host sampling)
 
     def batch_cycles(self, n):
         """Cycles from ``start`` to the last cost entering a FIFO, for a batch of ``n`` rollouts
@@ -48,9 +50,18 @@ class ArrayDesign:
         last_slot = (per_pipe - 1) - (groups - 1) * L
         return self.settle_cycles + last_group_start + last_slot + cfg.horizon * L + self.terminal_latency + 1
 
+    def bytes_per_batch(self, n):
+        """Bytes the host sends the chip for a batch of ``n`` (32-bit register writes and input beats of
+        H x nu float32): N, x0, p, then n beats; on-chip sampling: the sampling words and one beat."""
+        beat = 4 * self.cfg.horizon * self.array.nu
+        if self.n_sampling:
+            return 4 * (self.n_addr + 1 + self.n_sampling) + beat
+        return 4 * (self.n_addr + 1) + n * beat
+
     def load_cycles(self, n):
-        """Host cycles to load a batch: the register writes and one input beat per rollout."""
-        return self.n_addr + 1 + n
+        """Host cycles to load a batch: the register writes and one input beat per rollout (on-chip
+        sampling: the sampling words too, and one beat, the nominal)."""
+        return self.n_addr + 1 + (self.n_sampling + 1 if self.n_sampling else n)
 
 
 def build_array(cfg, latencies=None):
@@ -64,7 +75,8 @@ def build_array(cfg, latencies=None):
     axi_top = f"mppi_axi_{cfg.tag}"
     lib.emit_top(AxiTop(lib.instance(top, None), regmap, built.array.n_addr), axi_top)
     return ArrayDesign(cfg, top, lib, built.array, built.rollout_latency, built.terminal_latency, built.loop_cycles,
-                       built.rollouts_per_pipeline, built.array.n_addr, built.settle_cycles, axi_top, regmap)
+                       built.rollouts_per_pipeline, built.array.n_addr, built.settle_cycles, axi_top, regmap,
+                       built.array.sampling_addr, built.array.n_sampling)
 
 
 def write_array(cfg, out_dir, latencies=None):

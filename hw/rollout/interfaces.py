@@ -13,13 +13,14 @@ signature            source -> sinks              members
 :class:`BankWrite`   loader -> pipeline -> stage  we, addr (local rollout), data (its inputs)
 :class:`Slot`        stage -> next stage          x, c (running cost), valid, idx
 :class:`Cost`        terminal stage -> FIFO       valid, payload (:func:`cost_layout`); no ready
+:class:`Sampling`    register file -> stages      key (seed, batch), sp (sigma, u_min, u_max); on-chip sampling
 ===================  ===========================  ==============================================
 """
 
 from amaranth.lib import data, wiring
 from amaranth.lib.wiring import Out
 
-__all__ = ["index_bits", "step_bits", "cost_layout", "Params", "Schedule", "Feed", "BankWrite", "Slot", "Cost"]
+__all__ = ["index_bits", "step_bits", "cost_layout", "Params", "Schedule", "Feed", "BankWrite", "Slot", "Cost", "Sampling"]
 
 
 def index_bits(rollouts_per_pipeline):
@@ -79,3 +80,11 @@ class Cost(wiring.Signature):
 
     def __init__(self, idx_bits):
         super().__init__({"valid": Out(1), "payload": Out(cost_layout(idx_bits))})
+
+
+class Sampling(wiring.Signature):
+    """On-chip sampling parameters shared by every stage: ``key`` (seed, batch: 2 uint32) and ``sp``
+    (sigma, u_min, u_max: 3 * nu float32), the static input groups of :func:`hw.kernel.sampling.trace_sampled_stage`."""
+
+    def __init__(self, nu):
+        super().__init__({"key": Out(data.ArrayLayout(32, 2)), "sp": Out(data.ArrayLayout(32, 3 * nu))})

@@ -6,6 +6,10 @@ last ``rewind`` (N announced) or ``consume`` (the batch finished); a beat is tak
 ``loaded < n``. ``i_u.ready`` is always high: a beat with no room is dropped and flagged on
 ``overflow``, or on ``refused`` while ``lock`` is high.
 
+On-chip sampling (``beats_per_batch=1``): the batch is one beat, the nominal sequence, in the same
+layout; it is taken while ``loaded < 1`` and goes to word 0 (``addr`` 0) of every pipeline's banks
+(the array ignores ``target`` then and writes all pipelines).
+
 Busy implies loaded == n (a start needs every beat, and N cannot be re-announced while busy), so a
 beat while busy finds no room and changes nothing; ``lock`` only says which flag it raises.
 """
@@ -30,6 +34,7 @@ class InputLoader(wiring.Component):
     Parameters
     ----------
     nu, horizon : beat shape.   pipelines : P.   rollouts_per_pipeline : R.   max_rollouts : NMAX.
+    beats_per_batch : ``None`` (one beat per rollout, ``n`` of them) or 1 (on-chip sampling: the nominal).
 
     Attributes
     ----------
@@ -39,10 +44,13 @@ class InputLoader(wiring.Component):
     bank : Out(:class:`~.interfaces.BankWrite`), the beat taken this cycle (``we``), for the banks
         of pipeline ``target`` (one shared port rather than P copies of the wide data).
     target : Out(range(P)), the pipeline of the beat.
-    loaded_all : Out(1), loaded == n.   overflow, refused : Out(1), a beat was dropped this cycle.
+    loaded_all : Out(1), loaded == n (on-chip sampling: loaded == 1).   overflow, refused : Out(1), a beat was dropped this cycle.
     """
 
-    def __init__(self, nu, horizon, pipelines, rollouts_per_pipeline, max_rollouts):
+    def __init__(self, nu, horizon, pipelines, rollouts_per_pipeline, max_rollouts, beats_per_batch=None):
+        if beats_per_batch not in (None, 1):
+            raise ValueError(f"beats_per_batch must be None (one per rollout) or 1 (the nominal), not {beats_per_batch!r}")
+        self.beats_per_batch = beats_per_batch
         self.pipelines = pipelines
         self.rpp = rollouts_per_pipeline
         self.max_rollouts = max_rollouts
@@ -59,9 +67,10 @@ class InputLoader(wiring.Component):
         load_q = self.target                            # the next beat's pipeline ...
         load_j = Signal(range(self.rpp + 1))            # ... and local index
         loaded = Signal(range(self.max_rollouts + 1))
-        room = loaded < self.n
+        expected = self.n if self.beats_per_batch is None else self.beats_per_batch
+        room = loaded < expected
         accept = Signal()
-        m.d.comb += [self.i_u.ready.eq(1), accept.eq(self.i_u.valid & room), self.loaded_all.eq(loaded == self.n),
+        m.d.comb += [self.i_u.ready.eq(1), accept.eq(self.i_u.valid & room), self.loaded_all.eq(loaded == expected),
                      self.overflow.eq(self.i_u.valid & ~room & ~self.lock),
                      self.refused.eq(self.i_u.valid & self.lock)]
         m.d.comb += [self.bank.we.eq(accept), self.bank.addr.eq(load_j), self.bank.data.eq(self.i_u.payload)]

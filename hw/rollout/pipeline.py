@@ -9,6 +9,10 @@ holds a whole batch of this pipeline (R entries), so output back-pressure never 
 schedule and no cost is lost. (It has R + 1 entries: ``SyncFIFOBuffered`` keeps depth - 1 of them
 in an inner FIFO that refuses a write while full, even when its output register is free, so with
 depth R a second write right after the first is dropped when R = 2.)
+
+On-chip sampling (``onchip``): the beat is the nominal sequence, split over the stages the same way;
+the pipeline also takes the sampling parameters (``sampling``) and its own index ``q`` (a port, so
+one pipeline module serves every pipeline), and ties stage k's first step ``t0`` to k * S.
 """
 
 from amaranth.hdl import Module
@@ -16,7 +20,7 @@ from amaranth.lib import stream, wiring
 from amaranth.lib.fifo import SyncFIFOBuffered
 from amaranth.lib.wiring import In, Out
 
-from .interfaces import BankWrite, Feed, Params, Schedule, cost_layout
+from .interfaces import BankWrite, Feed, Params, Sampling, Schedule, cost_layout
 
 __all__ = ["Pipeline", "cost_layout"]
 
@@ -29,6 +33,7 @@ class Pipeline(wiring.Component):
     stages : list of K stage components (or black boxes) with the :class:`~.stage.RolloutStage` ports.
     terminal : a :class:`~.terminal.TerminalStage` (or black box).
     nx, nu, n_params, idx_bits, stage_size : port shapes.   fifo_depth : R, the costs the FIFO must hold.
+    onchip : bool, on-chip sampling (stages with ``sampling``, ``q``, ``t0`` ports).
 
     Attributes
     ----------
@@ -36,17 +41,23 @@ class Pipeline(wiring.Component):
     sched : In(:class:`~.interfaces.Schedule`).
     u : In(:class:`~.interfaces.BankWrite`), a whole input sequence (H * nu float32) per beat.
     o_cost : Out(stream.Signature(cost_layout(idx_bits))), local rollout index and J.
+    sampling : In(:class:`~.interfaces.Sampling`); q : In(16), this pipeline's index (on-chip sampling only).
     """
 
-    def __init__(self, stages, terminal, nx, nu, n_params, idx_bits, stage_size, fifo_depth):
+    def __init__(self, stages, terminal, nx, nu, n_params, idx_bits, stage_size, fifo_depth, onchip=False):
         self._stages = stages
         self._terminal = terminal
         self._fifo_depth = fifo_depth
-        super().__init__({
+        self._stage_size = stage_size
+        self.onchip = onchip
+        members = {
             "params": In(Params(nx, n_params)), "feed": In(Feed(idx_bits)), "sched": In(Schedule(stage_size)),
             "u": In(BankWrite(idx_bits, nu * stage_size * len(stages))),
             "o_cost": Out(stream.Signature(cost_layout(idx_bits))),
-        })
+        }
+        if onchip:
+            members.update({"sampling": In(Sampling(nu)), "q": In(16)})
+        super().__init__(members)
 
     def elaborate(self, platform):
         m = Module()
@@ -64,6 +75,10 @@ class Pipeline(wiring.Component):
         word = len(self.u.data.as_value()) // len(stages)     # one rollout's S inputs for one stage
         for stage in stages + [term]:
             m.d.comb += stage.p.eq(self.params.p)
+        if self.onchip:
+            wiring.connect(m, wiring.flipped(self.sampling), *(stage.sampling for stage in stages))
+            for k, stage in enumerate(stages):
+                m.d.comb += [stage.q.eq(self.q), stage.t0.eq(k * self._stage_size)]
         for k, stage in enumerate(stages):
             m.d.comb += [stage.u.we.eq(self.u.we), stage.u.addr.eq(self.u.addr),
                          stage.u.data.eq(self.u.data.as_value()[k * word:(k + 1) * word])]

@@ -6,6 +6,8 @@ Address map of ``cfg_addr`` (8 bits; one float32 or integer word per address):
 ``0 .. nx-1``          x0[k], the initial state (float32 bits)
 ``nx .. nx+np-1``      p[k], the cost parameters (float32 bits)
 ``nx+np`` (``n_addr``) N, the batch size (unsigned integer)
+``n_addr+1 ..``        on-chip sampling only (``n_sampling`` words): seed, batch (uint32), sigma[c],
+                       u_min[c], u_max[c] (float32 bits), see :func:`hw.kernel.sampling.sampling_register_names`
 =====================  =============================================
 
 Other addresses are ignored. A write lands on the clock edge; while ``lock`` is high (the array is
@@ -15,11 +17,12 @@ which the array refuses to start.
 
 Settling: values computed from parameters alone (:attr:`hw.dataflow.Datapath.static_settle_cycles`)
 need ``settle_cycles`` cycles to pass through their float cores after p changes. ``settled`` is low
-from a write of p until ``settle_cycles`` cycles later (and for that long after reset).
+from a write of p (or of a sampling word) until ``settle_cycles`` cycles later (and for that long
+after reset).
 """
 
 from amaranth.hdl import Module, Mux, Signal
-from amaranth.lib import wiring
+from amaranth.lib import data, wiring
 from amaranth.lib.wiring import In, Out
 
 from .interfaces import Params
@@ -29,12 +32,13 @@ __all__ = ["RegisterFile", "ADDR_BITS", "check_address_bits"]
 ADDR_BITS = 8
 
 
-def check_address_bits(nx, n_params):
-    """Raise ``ValueError`` if the nx + n_params + 1 registers do not fit ``cfg_addr``."""
-    registers = nx + n_params + 1
+def check_address_bits(nx, n_params, n_sampling=0):
+    """Raise ``ValueError`` if the nx + n_params + 1 (+ n_sampling) registers do not fit ``cfg_addr``."""
+    registers = nx + n_params + 1 + n_sampling
     if registers > 2 ** ADDR_BITS:
-        raise ValueError(f"{registers} registers (x0: {nx}, p: {n_params}, N: 1) do not fit the {ADDR_BITS}-bit "
-                         f"cfg_addr, which addresses {2 ** ADDR_BITS}")
+        extra = f", sampling: {n_sampling}" if n_sampling else ""
+        raise ValueError(f"{registers} registers (x0: {nx}, p: {n_params}, N: 1{extra}) do not fit the "
+                         f"{ADDR_BITS}-bit cfg_addr, which addresses {2 ** ADDR_BITS}")
 
 
 class RegisterFile(wiring.Component):
@@ -45,6 +49,7 @@ class RegisterFile(wiring.Component):
     nx, n_params : register counts of x0 and p.
     max_rollouts : NMAX, the largest N accepted.
     settle_cycles : int, cycles ``settled`` stays low after a write of p.
+    n_sampling : int, sampling words after N (0: host sampling, no such registers).
 
     Attributes
     ----------
@@ -54,21 +59,26 @@ class RegisterFile(wiring.Component):
     announce : Out(1), N is written this cycle (takes effect at the edge).
     refused : Out(1), a write is ignored this cycle because of ``lock``.
     settled : Out(1), p has been stable for ``settle_cycles`` cycles.
+    sampling : Out(ArrayLayout(32, n_sampling)), the sampling words (only when ``n_sampling`` > 0).
     n_addr : int, the address of N.
     """
 
-    def __init__(self, nx, n_params, max_rollouts, settle_cycles=0):
-        check_address_bits(nx, n_params)
+    def __init__(self, nx, n_params, max_rollouts, settle_cycles=0, n_sampling=0):
+        check_address_bits(nx, n_params, n_sampling)
         if isinstance(settle_cycles, bool) or not isinstance(settle_cycles, int) or settle_cycles < 0:
             raise ValueError(f"settle_cycles must be a non-negative integer, not {settle_cycles!r}")
         self.nx, self.n_params, self.max_rollouts = nx, n_params, max_rollouts
         self.settle_cycles = settle_cycles
         self.n_addr = nx + n_params
-        super().__init__({
+        self.n_sampling = n_sampling
+        members = {
             "cfg_we": In(1), "cfg_addr": In(ADDR_BITS), "cfg_data": In(32), "lock": In(1),
             "params": Out(Params(nx, n_params)), "n": Out(range(max_rollouts + 1)),
             "announce": Out(1), "refused": Out(1), "settled": Out(1),
-        })
+        }
+        if n_sampling:
+            members["sampling"] = Out(data.ArrayLayout(32, n_sampling))
+        super().__init__(members)
 
     def elaborate(self, platform):
         m = Module()
@@ -85,6 +95,10 @@ class RegisterFile(wiring.Component):
             for k in range(self.n_params):
                 with m.If(self.cfg_addr == self.nx + k):
                     m.d.sync += self.params.p[k].eq(self.cfg_data)
+                    m.d.comb += p_write.eq(1)
+            for k in range(self.n_sampling):
+                with m.If(self.cfg_addr == self.n_addr + 1 + k):
+                    m.d.sync += self.sampling[k].eq(self.cfg_data)
                     m.d.comb += p_write.eq(1)
             with m.If(self.cfg_addr == self.n_addr):
                 ok = (self.cfg_data >= 1) & (self.cfg_data <= self.max_rollouts)

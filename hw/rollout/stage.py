@@ -11,6 +11,14 @@ Input buffer bank: ``R`` words (``R`` rollouts per pipeline) of ``S * nu`` float
 holding u of local rollout ``j`` for this stage's S iterations (iteration ``s`` in float32 words
 ``s * nu .. s * nu + nu - 1``). The loader writes a whole word per beat through ``u``
 (:class:`~.interfaces.BankWrite`); the stage reads word ``idx`` and picks iteration ``sched.step``.
+
+On-chip sampling (``pipelines`` given): the datapath is the sampled rollout graph
+(:func:`hw.kernel.sampling.trace_sampled_stage`), which draws u = clip(nominal + sigma * eps, u_min,
+u_max) itself. The bank is then one register word, this stage's S steps of the nominal (same layout,
+written by the one nominal beat of the batch, ``u.addr`` ignored), and the datapath's counters are
+the rollout's global index i = idx * P + ``q`` (``q``: the pipeline's index, a port so one stage
+module serves every pipeline) and the step t = ``t0`` + s (``t0`` = k * S, tied by the pipeline),
+both taken from the registered slot, so they travel with it.
 """
 
 from amaranth.hdl import Module, Mux, Signal, unsigned
@@ -18,7 +26,7 @@ from amaranth.lib import data, wiring
 from amaranth.lib.memory import Memory
 from amaranth.lib.wiring import In, Out
 
-from .interfaces import BankWrite, Schedule, Slot, index_bits, step_bits
+from .interfaces import BankWrite, Sampling, Schedule, Slot, index_bits, step_bits
 
 __all__ = ["RolloutStage", "index_bits", "step_bits"]
 
@@ -34,6 +42,8 @@ class RolloutStage(wiring.Component):
     nx, nu, n_params : state, input and parameter counts.
     stage_size : S.
     rollouts_per_pipeline : R, rollouts one pipeline holds (the bank depth).
+    pipelines : P for on-chip sampling (the datapath also has ports ``key``, ``ctr``, ``sp``), or
+        ``None`` (host sampling).
 
     Attributes
     ----------
@@ -42,9 +52,11 @@ class RolloutStage(wiring.Component):
     sched : In(:class:`~.interfaces.Schedule`).   u : In(:class:`~.interfaces.BankWrite`).
     p : In(ArrayLayout(32, n_params)), the cost parameters.
     loop_cycles : int, input register plus datapath latency: the recirculation period L.
+    sampling : In(:class:`~.interfaces.Sampling`); q : In(16), the pipeline's index; t0 : In(24),
+        the step of the stage's first iteration (on-chip sampling only).
     """
 
-    def __init__(self, datapath, latency, nx, nu, n_params, stage_size, rollouts_per_pipeline):
+    def __init__(self, datapath, latency, nx, nu, n_params, stage_size, rollouts_per_pipeline, pipelines=None):
         self._datapath = datapath
         self.latency = latency
         self.loop_cycles = latency + 1
@@ -52,19 +64,30 @@ class RolloutStage(wiring.Component):
         self.depth = rollouts_per_pipeline
         self.idx_bits = index_bits(rollouts_per_pipeline)
         self._nu = nu
-        super().__init__({
+        self.pipelines = pipelines
+        members = {
             "up": In(Slot(nx, self.idx_bits)), "dn": Out(Slot(nx, self.idx_bits)),
             "sched": In(Schedule(stage_size)), "u": In(BankWrite(self.idx_bits, nu * stage_size)),
             "p": In(data.ArrayLayout(32, n_params)),
-        })
+        }
+        if pipelines is not None:
+            members.update({"sampling": In(Sampling(nu)), "q": In(16), "t0": In(24)})
+        super().__init__(members)
 
     def elaborate(self, platform):
         m = Module()
         m.submodules.datapath = dp = self._datapath
-        m.submodules.bank = bank = Memory(shape=unsigned(32 * self._nu * self.stage_size), depth=self.depth, init=[])
-        write = bank.write_port()
-        read = bank.read_port(domain="sync")
-        m.d.comb += [write.en.eq(self.u.we), write.addr.eq(self.u.addr), write.data.eq(self.u.data.as_value())]
+        onchip = self.pipelines is not None
+        if onchip:                                  # the nominal of this stage's S steps, one word
+            nominal = Signal(32 * self._nu * self.stage_size, reset_less=True)
+            with m.If(self.u.we):
+                m.d.sync += nominal.eq(self.u.data.as_value())
+        else:
+            m.submodules.bank = bank = Memory(shape=unsigned(32 * self._nu * self.stage_size), depth=self.depth,
+                                              init=[])
+            write = bank.write_port()
+            read = bank.read_port(domain="sync")
+            m.d.comb += [write.en.eq(self.u.we), write.addr.eq(self.u.addr), write.data.eq(self.u.data.as_value())]
 
         fields = ("x", "c", "valid", "idx")
         if self.stage_size == 1:
@@ -78,11 +101,17 @@ class RolloutStage(wiring.Component):
         idx_r = Signal(self.idx_bits, reset_less=True)
         valid_r = Signal()
         m.d.sync += [x_r.eq(sel["x"]), c_r.eq(sel["c"]), idx_r.eq(sel["idx"]), valid_r.eq(sel["valid"])]
-        m.d.comb += read.addr.eq(sel["idx"])
         step_r = Signal.like(self.sched.step, reset_less=True)       # iteration of the registered slot
         m.d.sync += step_r.eq(self.sched.step)
         u_width = 32 * self._nu
-        u = read.data.word_select(step_r, u_width) if self.stage_size > 1 else read.data
+        if onchip:
+            word = nominal
+            m.d.comb += [dp.key.eq(self.sampling.key), dp.sp.eq(self.sampling.sp),
+                         dp.ctr[0].eq(idx_r * self.pipelines + self.q), dp.ctr[1].eq(self.t0 + step_r)]
+        else:
+            m.d.comb += read.addr.eq(sel["idx"])
+            word = read.data
+        u = word.word_select(step_r, u_width) if self.stage_size > 1 else word
 
         m.d.comb += [dp.x.eq(x_r), dp.c.eq(c_r), dp.u.eq(u), dp.p.eq(self.p), dp.i_valid.eq(valid_r)]
         idx = idx_r
