@@ -17,7 +17,7 @@ import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
-from hw.config import ArrayConfig
+from hw.config import SAMPLING_SOURCES, ArrayConfig
 from hw.kernel.quadrotor import QuadrotorParams
 
 from .mppi import CostParams, MPPIConfig, SAMPLING_MODES, WEIGHTINGS
@@ -43,6 +43,8 @@ FIELDS = {
     "seed": ("int", 0, "nonneg", "seed of the MPPI sampler"),
     "sigma": ("floats4", (1.0, 0.02, 0.02, 0.005), "pos", "sampling std (thrust N, torques N m)"),
     "sampling": ("str", "standard", SAMPLING_MODES, "nominal of the samples (see host.mppi.sampling)"),
+    "sampling_source": ("str", "host", SAMPLING_SOURCES, "who draws the inputs: host (numpy) or onchip "
+                        "(the stages; the host sends the nominal, see host.mppi.onchip)"),
     "weighting": ("str", "normalized", WEIGHTINGS, "rollout weights (see host.mppi.weights)"),
     "h": ("float", 20.0, "pos", "sharpness of the normalized weights"),
     "lambda": ("float", 1.0, "pos", "temperature of the lambda weights (cost units)"),
@@ -190,12 +192,14 @@ class Scenario:
     def mppi_config(self):
         return MPPIConfig(rollouts=self["rollouts"], horizon=self["horizon"], sigma=self["sigma"],
                           sampling=self["sampling"], weighting=self["weighting"], h=self["h"],
-                          lam=self["lambda"], seed=self["seed"])
+                          lam=self["lambda"], seed=self["seed"], sampling_source=self["sampling_source"])
 
     def array_config(self, model="quadrotor"):
-        """The RTL array this scenario needs: H = horizon, NMAX = rollouts, P and S from ``array.*``."""
+        """The RTL array this scenario needs: H = horizon, NMAX = rollouts, P and S from ``array.*``,
+        sampling from ``sampling_source``."""
         return ArrayConfig(pipelines=self["array.pipelines"], horizon=self["horizon"],
-                           stage_size=self["array.stage_size"], max_rollouts=self["rollouts"], model=model)
+                           stage_size=self["array.stage_size"], max_rollouts=self["rollouts"], model=model,
+                           sampling=self["sampling_source"])
 
     def plant_config(self):
         return PlantConfig(substep_s=self["plant.substep_s"], mass_scale=self["plant.mass_scale"],

@@ -94,3 +94,91 @@ def test_onchip_inputs_refuse_bad_arguments():
     with pytest.raises(ValueError, match="ArrayConfig sampling 'device' unknown"):
         ArrayConfig(sampling="device")
     assert ArrayConfig(sampling="onchip").tag.endswith("_quadrotor_onchip") and ArrayConfig().tag.endswith("_quadrotor")
+
+
+# --- the RTL: stages that draw their own inputs ------------------------------------------------------
+
+from host.closed_loop import fly, open_engine                      # noqa: E402
+from host.engines import GoldenEngine                               # noqa: E402
+from host.mppi import CostParams                                    # noqa: E402
+from host.scenario import load_scenario, parse_overrides            # noqa: E402
+from sim.engines import RTLEngine                                   # noqa: E402
+
+RTL = pytest.mark.xdist_group("onchip_p2_h6_s3")
+# Shape A is the closed loop's; shape B differs in P and S (same H, so the same inputs).
+SHAPE_A = ArrayConfig(pipelines=2, horizon=6, stage_size=3, max_rollouts=64, sampling="onchip")
+SHAPE_B = ArrayConfig(pipelines=3, horizon=6, stage_size=1, max_rollouts=64, sampling="onchip")
+SMALL_ARRAY = ["rollouts=64", "horizon=6", "array.pipelines=2", "array.stage_size=3", "sampling_source=onchip"]
+X0 = np.array([0.1, -0.2, 0.3, 0, 0, 0, 1, 0, 0, 0, 0.05, 0, 0], dtype=np.float32)
+NOMINAL = np.tile(np.float32([6.6708, 0.0, 0.0, 0.0]), (6, 1)) + np.linspace(-0.5, 0.5, 24, dtype=np.float32).reshape(6, 4)
+PARAMS = CostParams.default((0.2, 0.1, 0.3)).with_box((0.0, -0.1, 0.1), (0.3, 0.2, 0.5), 40.0)
+
+
+@pytest.fixture(scope="module")
+def onchip_engines():
+    started = {}
+
+    def get(cfg, simulator="verilator"):
+        if (cfg, simulator) not in started:
+            started[cfg, simulator] = RTLEngine(cfg, simulator)
+        return started[cfg, simulator]
+    yield get
+    for engine in started.values():
+        engine.close()
+
+
+def _golden_costs(cfg, sp, n):
+    return GoldenEngine(cfg).costs(X0, onchip_inputs(cfg, sp, NOMINAL, n), PARAMS).view(np.uint32)
+
+
+@RTL
+def test_rtl_sampled_costs_equal_golden_on_two_shapes(onchip_engines, record_property):
+    """J of the on-chip sampled array = golden costs of onchip_inputs, bit for bit, on two shapes
+    (P, S) = (2, 3) and (3, 1), whose inputs are the same (a pure function of (seed, batch, i, t, c));
+    a second batch with another batch word gives other costs; host-sampled calls are refused."""
+    sp = SamplingParams(seed=7, batch=3)
+    costs = {}
+    for cfg in (SHAPE_A, SHAPE_B):
+        engine = onchip_engines(cfg)
+        for n in (1, 4, 64):
+            j = engine.costs_sampled(X0, NOMINAL, sp, PARAMS, n).view(np.uint32)
+            golden = _golden_costs(cfg, sp, n)
+            bad = np.nonzero(j != golden)[0]
+            assert not len(bad), f"{cfg.tag}, n = {n}: {len(bad)} costs differ, first {bad[0]}"
+            costs[cfg, n] = j
+        record_property("vectors", ("on-chip sampled costs on verilator", 69))
+    assert all(np.array_equal(costs[SHAPE_A, n], costs[SHAPE_B, n]) for n in (1, 4, 64))
+    assert np.array_equal(costs[SHAPE_A, 64][:4], costs[SHAPE_A, 4])
+    other = onchip_engines(SHAPE_A).costs_sampled(X0, NOMINAL, sp.with_batch(4), PARAMS, 64).view(np.uint32)
+    assert np.array_equal(other, _golden_costs(SHAPE_A, sp.with_batch(4), 64)) and not np.array_equal(other, costs[SHAPE_A, 64])
+    engine = onchip_engines(SHAPE_A)
+    assert engine.design.bytes_per_batch(64) == 4 * (13 + 54 + 1 + 14) + 4 * 6 * 4
+    with pytest.raises(ValueError, match="samples its inputs on chip: call costs_sampled"):
+        engine.costs(X0, onchip_inputs(SHAPE_A, sp, NOMINAL, 4), PARAMS)
+    for args, error, message in [((NOMINAL.astype(np.float64), sp, PARAMS, 4), TypeError, "nominal must be float32"),
+                                 ((NOMINAL[:5], sp, PARAMS, 4), ValueError, r"nominal must have shape \(6, 4\)"),
+                                 ((NOMINAL, sp, PARAMS, 65), ValueError, "n = 65 rollouts"),
+                                 ((NOMINAL, "seed 7", PARAMS, 4), TypeError, "sp must have words"),
+                                 ((NOMINAL, sp, PARAMS, 0), ValueError, "n = 0 rollouts")]:
+        with pytest.raises(error, match=message):
+            engine.costs_sampled(X0, *args)
+    j = engine.costs_sampled(X0, NOMINAL, sp, PARAMS, 4).view(np.uint32)     # the session survived them
+    assert np.array_equal(j, costs[SHAPE_A, 4])
+
+
+@RTL
+@pytest.mark.parametrize("simulator, steps", [("verilator", 30), ("icarus", 3)])
+def test_onchip_closed_loop_rtl_and_golden_fly_identically(onchip_engines, simulator, steps, record_property):
+    scenario = load_scenario("obstacle", parse_overrides(SMALL_ARRAY + [f"duration_s={steps * 0.02:.2f}"]))
+    cfg = scenario.array_config()
+    assert cfg == SHAPE_A
+    golden = fly(scenario, open_engine("golden", cfg), progress=False)
+    rtl = fly(scenario, onchip_engines(cfg, simulator), progress=False)
+    host = fly(load_scenario("obstacle", parse_overrides(SMALL_ARRAY[:-1] + [f"duration_s={steps * 0.02:.2f}"])),
+               open_engine("golden", cfg), progress=False)
+    assert golden.commands.shape == (steps, 4)
+    assert golden.commands.tobytes() == rtl.commands.tobytes()
+    assert golden.states.tobytes() == rtl.states.tobytes()
+    assert golden.fine_positions.tobytes() == rtl.fine_positions.tobytes()
+    assert golden.commands.tobytes() != host.commands.tobytes()         # another sampler really ran
+    record_property("vectors", (f"on-chip sampled closed-loop steps on {simulator}", steps))

@@ -1,6 +1,7 @@
 """The MPPI controller: sample, ask an engine for the costs, weight, average, command.
 
-Engine-agnostic: anything with ``costs(x0, u_seq, params) -> J`` (x0 (13,) float32, u_seq (N, H, 4)
+Engine-agnostic: anything with ``costs(x0, u_seq, params) -> J`` (with ``sampling_source="onchip"``:
+``costs_sampled(x0, nominal, sp, params, n) -> J``, the engine drawing the inputs itself) (x0 (13,) float32, u_seq (N, H, 4)
 float32, J (N,) float32) will do, the numpy golden model and the RTL simulation alike. Everything the
 controller computes after the engine is a deterministic function of the seed and the bits of J
 (numpy's own float64 arithmetic, no BLAS, no threads), so two engines that return identical J give
@@ -11,8 +12,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from hw.config import SAMPLING_SOURCES
 from hw.kernel.quadrotor import QuadrotorParams
 
+from .onchip import SamplingParams, onchip_inputs
 from .sampling import SAMPLING_MODES, nominal_sequence, sample_inputs
 from .weights import WEIGHTINGS, rollout_weights, weighted_sequence
 
@@ -31,7 +34,11 @@ class MPPIConfig:
     sampling : ``"paper"`` or ``"standard"`` (see :mod:`host.mppi.sampling`).
     weighting : ``"normalized"`` (uses ``h``) or ``"lambda"`` (uses ``lam``), see :mod:`host.mppi.weights`.
     h : the paper's sharpness, > 0.   lam : the classic temperature lambda, > 0.
-    seed : seed of the sampler's :class:`numpy.random.Generator`.
+    seed : seed of the sampler's :class:`numpy.random.Generator`; with on-chip sampling the
+        generator's seed (:class:`SamplingParams`, 0 <= seed < 2^32).
+    sampling_source : ``"host"`` (numpy draws U[N, H, 4] and the engine gets it) or ``"onchip"``
+        (the engine draws U around the nominal with :class:`SamplingParams`, batch = the control
+        step's number; the controller recomputes U with :func:`onchip_inputs` for the average).
     """
 
     rollouts: int = 200
@@ -42,8 +49,12 @@ class MPPIConfig:
     h: float = 20.0
     lam: float = 1.0
     seed: int = 0
+    sampling_source: str = "host"
 
     def __post_init__(self):
+        if self.sampling_source not in SAMPLING_SOURCES:
+            raise ValueError(f"MPPIConfig sampling_source {self.sampling_source!r} unknown; expected one of "
+                             f"{SAMPLING_SOURCES}")
         for name in ("rollouts", "horizon"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
@@ -89,6 +100,7 @@ class MPPIController:
     u_current : (4,) the last command (the paper's "current input" v).
     u_star : (H, 4) the last averaged sequence (the ``standard`` warm start).
     nonfinite_costs : non-finite J seen so far.   batches_without_finite_cost : batches that had none.
+    batch : the number of the next batch (on-chip sampling: the generator's batch word).
     """
 
     def __init__(self, engine, cost_params, config, vehicle=QuadrotorParams()):
@@ -103,12 +115,30 @@ class MPPIController:
         self.u_star = np.tile(hover, (config.horizon, 1))
         self.nonfinite_costs = 0
         self.batches_without_finite_cost = 0
+        self.batch = 0
+        if config.sampling_source == "onchip":       # checked now, not at the first step
+            self.sampling_params(0)
 
     def sample(self):
         """The next batch u_seq[N, H, 4] float32 (draws from the generator)."""
         cfg = self.config
         nominal = nominal_sequence(cfg.sampling, self.u_current, self.u_star)
         return sample_inputs(self.rng, nominal, cfg.sigma, cfg.rollouts, self.u_min, self.u_max)
+
+    def sampling_params(self, batch):
+        """:class:`SamplingParams` of batch number ``batch`` (on-chip sampling)."""
+        cfg = self.config
+        return SamplingParams(seed=cfg.seed, batch=batch, sigma=cfg.sigma, u_min=tuple(self.u_min),
+                              u_max=tuple(self.u_max))
+
+    def sample_onchip(self, x0):
+        """One on-chip sampled batch: ``(u_seq, costs)``, the engine's costs and the inputs it drew."""
+        cfg = self.config
+        nominal = nominal_sequence(cfg.sampling, self.u_current, self.u_star).astype(np.float32)
+        sp = self.sampling_params(self.batch)
+        self.batch += 1
+        costs = self.engine.costs_sampled(x0, nominal, sp, self.cost_params, cfg.rollouts)
+        return onchip_inputs(self.engine.cfg, sp, nominal, cfg.rollouts), costs
 
     def update(self, u_seq, costs):
         """Fold one batch's costs into the controller state; returns :class:`StepInfo`."""
@@ -136,6 +166,8 @@ class MPPIController:
         A batch without any finite cost keeps the previous command and the previous sequence and is
         counted in :attr:`batches_without_finite_cost`.
         """
+        x0 = np.asarray(x0, dtype=np.float32)
+        if self.config.sampling_source == "onchip":
+            return self.update(*self.sample_onchip(x0))
         u_seq = self.sample()
-        costs = self.engine.costs(np.asarray(x0, dtype=np.float32), u_seq, self.cost_params)
-        return self.update(u_seq, costs)
+        return self.update(u_seq, self.engine.costs(x0, u_seq, self.cost_params))
