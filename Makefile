@@ -72,10 +72,11 @@ soak: $(STAMP)
 	$(BIN)/python bench/soak_fp.py --pairs $(SOAK_PAIRS) $(if $(SOAK_OPS),--ops $(SOAK_OPS))
 
 ## noise-stats: the on-chip noise generator: statistics of 10^7 draws (numpy golden), 10^6 values
-## RTL vs golden on Verilator, its Yosys area (not in make test)
+## RTL vs golden on Verilator and 10^5 on Icarus, its Yosys area and a stage's 4-channel sampler's (not in make test)
 noise-stats: $(STAMP)
 	$(BIN)/python bench/noise_stats.py
 	$(BIN)/python bench/noise_stats.py --rtl 1000000
+	$(BIN)/python bench/noise_stats.py --rtl 100000 --simulator icarus
 	$(BIN)/python bench/noise_stats.py --synth
 
 ## sweep: the Monte-Carlo campaign (docs/figures/sweep.sh; SEEDS=20 VSEEDS=3 WORKERS=1 by default, resumable)

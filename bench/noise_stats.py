@@ -174,17 +174,24 @@ def rtl_mismatches(n, simulator="verilator", seed=None):
 
 
 def synth_lines():
-    """Yosys xcup LUT / FF / DSP / CARRY8 of the generator datapath and of its Threefry part: markdown."""
+    """Yosys xcup LUT / FF / DSP / CARRY8 of the generator datapath, of its Threefry part and of a
+    stage's whole in-stage sampler (4 channels: noise, u = clip(nominal + sigma * eps)): markdown."""
     from hw.dataflow import Datapath, trace
     from hw.emit import write_verilog
     from hw.kernel.noise import NOISE_INPUTS, noise_stage
+    from hw.kernel.sampling import sampled_input
     from hw.synth import SynthUnit, synthesize
 
     out_dir = Path(__file__).resolve().parent.parent / "build" / "synth" / "verilog" / "noise"
     threefry_only = lambda key, ctr: {"bits": noise_stage(key, ctr)["bits"]}
+    sampler = lambda key, ctr, u, sp: {"u": sampled_input(key, ctr, u, sp)}
+    graphs = {"noise_dp": trace(noise_stage, NOISE_INPUTS, static=("key",), uint32=("key", "ctr")),
+              "noise_threefry_dp": trace(threefry_only, NOISE_INPUTS, static=("key",), uint32=("key", "ctr")),
+              "sampler4_dp": trace(sampler, {"key": 2, "ctr": 2, "u": 4, "sp": 12}, static=("key", "sp"),
+                                   uint32=("key", "ctr"))}
     lines = ["| datapath | LUTs | FFs | DSPs | CARRY8 (equiv.) | LUT levels | latency (cycles) |", "|---|---:|---:|---:|---:|---:|---:|"]
-    for name, fn in (("noise_dp", noise_stage), ("noise_threefry_dp", threefry_only)):
-        datapath = Datapath(trace(fn, NOISE_INPUTS, static=("key",), uint32=("key", "ctr")))
+    for name, graph in graphs.items():
+        datapath = Datapath(graph)
         path = write_verilog(datapath, name, out_dir)
         r = synthesize([SynthUnit((path,), name)], mode="flat")
         lines.append(f"| {name} | {r['luts']:,} | {r['ffs']:,} | {r['dsps']} | {r['carry8_equiv']} | {r['logic_levels']} | {datapath.latency} |")

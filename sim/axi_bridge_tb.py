@@ -2,7 +2,8 @@
 the AXI top through cocotbext-axi, as an embedded host driver would (see :mod:`sim.bridge_tb` for
 the socket protocol, which is the same).
 
-Per batch: write N, x0 and params over AXI4-Lite, stream the N input beats on ``s_axis_u`` (one
+Per batch: write N, x0 and params (and any ``writes``, by byte offset: the on-chip sampling words)
+over AXI4-Lite, stream the N input beats on ``s_axis_u`` (one
 frame, TLAST on the last), write CTRL.START, take the cost frame from ``m_axis_cost`` (with random
 ``tready`` gaps when ``ready_probability < 1``), then read STATUS, clear DONE and reply. ``AXI_SPEC``
 names a JSON file with the register map and the beat size.
@@ -31,7 +32,7 @@ async def run_batch(host, msg):
     u = b"".join(beat.to_bytes(host.beat_bytes, "little") for beat in msg["u"])
     p_ready = msg.get("ready_probability", 1.0)
     host.sink.set_pause_generator(pauses(msg.get("seed", 0), p_ready) if p_ready < 1 else None)
-    await host.load(msg["x0"], msg["p"], u)
+    await host.load(msg["x0"], msg["p"], u, msg["n"], [tuple(w) for w in msg.get("writes", [])])
     start = get_sim_time("ns")
     await host.write("CTRL", 0b001)
     got = await host.costs(msg["n"])

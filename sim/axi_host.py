@@ -59,17 +59,20 @@ class AxiHost:
         assert resp.resp == expect, f"read {name_or_addr}: {resp.resp!r}, expected {expect!r}"
         return int.from_bytes(resp.data, "little")
 
-    async def load(self, x0, p, u):
-        """Write N, x0 and params, send the inputs as one frame (TLAST on the last beat)."""
-        n = len(u) // self.beat_bytes
-        await self.write("N", n)
+    async def load(self, x0, p, u, n=None, writes=()):
+        """Write N (default: one rollout per beat of ``u``), x0, params and ``writes`` ((byte offset,
+        value) pairs: the on-chip sampling words), send the inputs as one frame (TLAST on the last beat)."""
+        beats = len(u) // self.beat_bytes
+        await self.write("N", beats if n is None else n)
         for k, word in enumerate(x0):
             await self.write(f"X0_{k}", word)
         for k, word in enumerate(p):
             await self.write(f"PARAMS_{k}", word)
+        for addr, word in writes:
+            await self.write(addr, word)
         await self.source.send(AxiStreamFrame(u))
         await self.source.wait()
-        await self.until(lambda: self.read("U_COUNT"), n)
+        await self.until(lambda: self.read("U_COUNT"), beats)
 
     async def until(self, read, value, tries=200):
         """Poll ``await read()`` until it equals ``value`` (at most ``tries`` reads)."""

@@ -60,9 +60,6 @@ class RTLEngine(EngineBase):
 
     def __init__(self, cfg=ArrayConfig(), simulator="verilator", ready_probability=1.0, seed=0, bus="native"):
         check_simulator(simulator)
-        if bus == "axi" and getattr(cfg, "sampling", "host") == "onchip":
-            raise ValueError("bus='axi' with on-chip sampling is not built yet (the AXI top expects N input beats); "
-                             "use bus='native'")
         if not 0 < ready_probability <= 1:
             raise ValueError(f"ready_probability must be in (0, 1], not {ready_probability!r}")
         if bus not in BUSES:
@@ -161,8 +158,9 @@ class RTLEngine(EngineBase):
             raise ValueError(f"{self.design.top} takes its inputs from the host: build it with "
                              "ArrayConfig(sampling='onchip') for costs_sampled")
         x0, nominal, words, p, n = self.check_sampled_batch(x0, nominal, sp, params, n)
+        address = self.design.regmap.sampling if self.bus == "axi" else lambda k: self.design.sampling_addr + k
         reply = self.run_batch(x0, nominal[None], params, n=n,
-                               writes=[(self.design.sampling_addr + k, int(w)) for k, w in enumerate(words)])
+                               writes=[(address(k), int(w)) for k, w in enumerate(words)])
         return self._costs(reply, n)
 
     def _costs(self, reply, n):

@@ -182,3 +182,18 @@ def test_onchip_closed_loop_rtl_and_golden_fly_identically(onchip_engines, simul
     assert golden.fine_positions.tobytes() == rtl.fine_positions.tobytes()
     assert golden.commands.tobytes() != host.commands.tobytes()         # another sampler really ran
     record_property("vectors", (f"on-chip sampled closed-loop steps on {simulator}", steps))
+
+
+@RTL
+def test_onchip_costs_through_the_axi_top(record_property):
+    """Through the AXI top: the sampling registers (SEED .. U_MAX_3) in the map, one nominal beat per
+    batch (TLAST on it, U_COUNT 1), costs bit-exact against golden, two batches in a row."""
+    sp = SamplingParams(seed=11, batch=0)
+    with RTLEngine(SHAPE_A, "verilator", ready_probability=0.7, bus="axi") as engine:
+        regmap = engine.design.regmap
+        assert [regmap[name].offset for name in ("SEED", "BATCH", "SIGMA_0", "U_MIN_0", "U_MAX_3")] == \
+            [0x300, 0x304, 0x308, 0x318, 0x334]
+        for n, batch in ((64, 0), (5, 1)):
+            j = engine.costs_sampled(X0, NOMINAL, sp.with_batch(batch), PARAMS, n).view(np.uint32)
+            assert np.array_equal(j, _golden_costs(SHAPE_A, sp.with_batch(batch), n))
+    record_property("vectors", ("on-chip sampled costs through AXI, verilator", 69))

@@ -3,7 +3,9 @@ and a C header.
 
 Every register is 32 bits wide at a byte address that is a multiple of 4. The map depends on the
 generated shape (P, H, S, NMAX) and the model's sizes (nx, nu, n_params): identification registers
-hold them as read-only constants, and the x0 and params windows have one register per word.
+hold them as read-only constants, and the x0 and params windows have one register per word. With
+on-chip sampling (``cfg.sampling == "onchip"``) a third window holds the sampling parameters (SEED,
+BATCH, SIGMA_c, U_MIN_c, U_MAX_c) and the input stream carries one beat per batch, the nominal.
 :class:`hw.bus.top.AxiTop` decodes addresses from this map, the C header and the testbenches read
 the same offsets, so a register moved here moves everywhere.
 
@@ -20,6 +22,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 from hw.kernel import MODELS
+from hw.kernel.sampling import sampling_register_names
 
 __all__ = ["Field", "Register", "RegisterMap", "MAGIC", "VERSION", "ADDR_BITS",
            "CTRL_START", "CTRL_SOFT_RESET", "CTRL_IRQ_EN",
@@ -29,7 +32,7 @@ __all__ = ["Field", "Register", "RegisterMap", "MAGIC", "VERSION", "ADDR_BITS",
 MAGIC = 0x4D505049          # ASCII "MPPI"
 VERSION = 0x0001_0000        # major.minor in the upper / lower 16 bits
 ADDR_BITS = 12               # a 4 KiB window
-X0_BASE, PARAMS_BASE = 0x100, 0x200
+X0_BASE, PARAMS_BASE, SAMPLING_BASE = 0x100, 0x200, 0x300
 
 CTRL_START, CTRL_SOFT_RESET, CTRL_IRQ_EN = 1 << 0, 1 << 1, 1 << 2
 STATUS_BUSY, STATUS_DONE = 1 << 0, 1 << 1
@@ -78,9 +81,13 @@ class RegisterMap:
         self.cfg, self.nx, self.nu, self.n_params = cfg, nx, nu, n_params
         if 4 * nx > PARAMS_BASE - X0_BASE:
             raise ValueError(f"x0 of {nx} words does not fit the {(PARAMS_BASE - X0_BASE) // 4}-word x0 window")
-        if PARAMS_BASE + 4 * n_params > 1 << ADDR_BITS:
+        self.onchip = cfg.sampling == "onchip"
+        params_end = SAMPLING_BASE if self.onchip else 1 << ADDR_BITS
+        if PARAMS_BASE + 4 * n_params > params_end:
             raise ValueError(f"params of {n_params} words do not fit the "
-                             f"{((1 << ADDR_BITS) - PARAMS_BASE) // 4}-word params window")
+                             f"{(params_end - PARAMS_BASE) // 4}-word params window")
+        self.sampling_names = ([n.replace("[", "_").replace("]", "").upper() for n in sampling_register_names(nu)]
+                               if self.onchip else [])
         model_id = list(MODELS).index(cfg.model)
         ident = [("MAGIC", MAGIC, "0x4D505049, ASCII \"MPPI\""),
                  ("VERSION", VERSION, "register map version: major in [31:16], minor in [15:0]"),
@@ -119,6 +126,9 @@ class RegisterMap:
                           busy_locked=True) for k in range(nx)]
         regs += [Register(f"PARAMS_{k}", PARAMS_BASE + 4 * k, "rw", f"cost parameter word {k} (float32 bits)",
                           busy_locked=True) for k in range(n_params)]
+        regs += [Register(name, SAMPLING_BASE + 4 * k, "rw", "on-chip sampling: " + (
+                     "generator key word (uint32)" if k < 2 else "float32 bits"), busy_locked=True)
+                 for k, name in enumerate(self.sampling_names)]
         self.registers = tuple(regs)
         self.by_name = {r.name: r for r in regs}
 
@@ -130,6 +140,15 @@ class RegisterMap:
 
     def params(self, k):
         return PARAMS_BASE + 4 * k
+
+    def sampling(self, k):
+        """Byte offset of sampling word k (seed, batch, sigma, u_min, u_max; on-chip sampling)."""
+        return SAMPLING_BASE + 4 * k
+
+    @property
+    def beats(self):
+        """Input beats per batch: ``None`` (N, one per rollout) or 1 (on-chip sampling: the nominal)."""
+        return 1 if self.onchip else None
 
     def to_dict(self):
         return {"shape": self.cfg.tag, "addr_bits": ADDR_BITS, "data_bits": 32,
@@ -177,7 +196,7 @@ class RegisterMap:
         lines += [f"#define MPPI_X0_OFFSET(k) (0x{X0_BASE:03X}u + 4u * (k))", f"#define MPPI_X0_COUNT {self.nx}u",
                   f"#define MPPI_PARAMS_OFFSET(k) (0x{PARAMS_BASE:03X}u + 4u * (k))",
                   f"#define MPPI_PARAMS_COUNT {self.n_params}u", "",
-                  f"/* s_axis_u: one beat per rollout, {self.cfg.horizon * self.nu} float32 words (u[t][c] at word t * "
+                  f"/* s_axis_u: one beat per {'batch (the nominal)' if self.onchip else 'rollout'}, {self.cfg.horizon * self.nu} float32 words (u[t][c] at word t * "
                   f"{self.nu} + c); m_axis_cost: 64 bits, rollout index in [15:0], cost (float32) in [63:32]. */",
                   f"#define MPPI_U_BEAT_WORDS {self.cfg.horizon * self.nu}u", "", f"#endif /* {guard} */", ""]
         return "\n".join(lines)

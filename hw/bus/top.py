@@ -13,6 +13,8 @@ rollout index in [15:0], cost float32 bits in [63:32], ``tlast`` on the batch's 
 Input back-pressure: ``s_axis_u_tready`` is high only while idle with fewer than N beats taken
 (and not in a cycle that writes a register to the array), so no beat is ever dropped; a beat whose
 ``tlast`` differs from "this is beat N" sets STATUS.ERR_TLAST. A new batch needs N written again.
+With on-chip sampling the batch's input is one beat (the nominal, TLAST on it) and the sampling
+registers (SEED, BATCH, SIGMA_c, U_MIN_c, U_MAX_c) write through to the array's.
 
 Soft reset (CTRL.SOFT_RESET): one cycle later the array and every register of the map reset, as
 on ``aresetn``; the AXI4-Lite handshakes are not reset, so the write that asked for it completes.
@@ -81,12 +83,15 @@ class AxiTop(wiring.Component):
         irq_en, done, err_tlast = Signal(), Signal(), Signal()
         x0 = Signal(data.ArrayLayout(32, nx))
         p = Signal(data.ArrayLayout(32, n_p))
+        n_s = len(rm.sampling_names)
+        sampling = Signal(data.ArrayLayout(32, max(n_s, 1)))
+        beats = n if rm.beats is None else rm.beats            # input beats a batch needs
         busy = arr.busy
 
         # Writes: decode, answer, then act only on OKAY.
         word = lambda byte_addr: Cat(Const(0, 2), byte_addr[2:])       # AXI: the low address bits of a
         addr, wdata = word(bus.wr_addr), bus.wr_data                   # 32-bit access are the strobes' business
-        start_ok = ~busy & (n != 0) & (u_count == n)
+        start_ok = ~busy & (n != 0) & (u_count == beats)
         start_bit = (wdata & CTRL_START).any() & ~(wdata & CTRL_SOFT_RESET).any()    # soft reset wins
         resp = Signal(2)
         ok = Signal()
@@ -120,6 +125,10 @@ class AxiTop(wiring.Component):
                 with m.If(addr == rm.params(k)):
                     m.d.core += p[k].eq(wdata)
                     m.d.comb += [cfg_we.eq(1), arr.cfg_addr.eq(nx + k)]
+            for k in range(n_s):
+                with m.If(addr == rm.sampling(k)):
+                    m.d.core += sampling[k].eq(wdata)
+                    m.d.comb += [cfg_we.eq(1), arr.cfg_addr.eq(self.n_addr + 1 + k)]
             with m.If(addr == rm["N"].offset):
                 m.d.core += [n.eq(wdata), u_count.eq(0), done.eq(0), err_tlast.eq(0)]
                 m.d.comb += [cfg_we.eq(1), arr.cfg_addr.eq(self.n_addr)]
@@ -145,6 +154,7 @@ class AxiTop(wiring.Component):
         values = {"CTRL": irq_en << 2, "STATUS": status, "N": n, "U_COUNT": u_count, "COST_COUNT": cost_count}
         values.update({f"X0_{k}": x0[k] for k in range(nx)})
         values.update({f"PARAMS_{k}": p[k] for k in range(n_p)})
+        values.update({name: sampling[k] for k, name in enumerate(rm.sampling_names)})
         with m.Switch(word(bus.rd_addr)):
             for reg in rm.registers:
                 with m.Case(reg.offset):
@@ -155,12 +165,12 @@ class AxiTop(wiring.Component):
 
         # Input stream: back-pressure instead of the array's drop-and-flag; TLAST checked.
         in_ok = Signal()
-        m.d.comb += [self.s_axis_u_tready.eq(~busy & (u_count < n) & ~cfg_we & ~start),
+        m.d.comb += [self.s_axis_u_tready.eq(~busy & (u_count < beats) & ~cfg_we & ~start),
                      in_ok.eq(self.s_axis_u_tvalid & self.s_axis_u_tready),
                      arr.i_u.valid.eq(in_ok), arr.i_u.payload.eq(self.s_axis_u_tdata)]
         with m.If(in_ok):
             m.d.core += u_count.eq(u_count + 1)
-            with m.If(self.s_axis_u_tlast != (u_count + 1 == n)):
+            with m.If(self.s_axis_u_tlast != (u_count + 1 == beats)):
                 m.d.core += err_tlast.eq(1)
 
         # Output stream: (index, cost), TLAST on the N-th cost, which also raises DONE.
