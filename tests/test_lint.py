@@ -33,9 +33,11 @@ def test_float_cores_lint_clean(fp_cores):
     assert report.count == 0, report.summary()
 
 
-@pytest.mark.parametrize("model", ["quadrotor", "double_integrator"])
-def test_small_array_lint_clean(model, tmp_path):
-    design = build_array(ArrayConfig(pipelines=2, horizon=4, stage_size=2, max_rollouts=8, model=model))
+@pytest.mark.parametrize("model, sampling", [("quadrotor", "host"), ("double_integrator", "host"),
+                                             ("double_integrator", "onchip")])
+def test_small_array_lint_clean(model, sampling, tmp_path):
+    design = build_array(ArrayConfig(pipelines=2, horizon=4, stage_size=2, max_rollouts=8, model=model,
+                                     sampling=sampling))
     files = design.library.write(tmp_path)
     report = lint_modules(files, memory_limit_bytes=STUBBED_MEMORY_BYTES)
     assert report.modules == list(design.library.texts)            # each distinct module, once

@@ -13,6 +13,8 @@ def register(sub):
     p.add_argument("--stage-size", type=int, default=1, help="S, iterations per stage; divides H (default 1)")
     p.add_argument("--max-rollouts", type=int, default=256, help="NMAX, largest batch (default 256)")
     p.add_argument("--model", default="quadrotor", help="kernel (default quadrotor)")
+    p.add_argument("--sampling", default="host", choices=("host", "onchip"),
+                   help="who draws the inputs: host (streamed) or onchip (the stages; default host)")
     p.add_argument("--lint", action="store_true",
                    help="lint each distinct module with verilator --lint-only -Wall (children as stubs, waivers "
                         "in sim/lint.vlt); exit status 1 on any warning outside the waivers")
@@ -24,7 +26,8 @@ def run(args):
     from hw.rollout import build_array
     from hw.verilog import write_fp_cores
     cfg = ArrayConfig(pipelines=args.pipelines, horizon=args.horizon, stage_size=args.stage_size,
-                      max_rollouts=args.max_rollouts, model=args.model)      # checked before any work
+                      max_rollouts=args.max_rollouts, model=args.model,
+                      sampling=args.sampling)                                # checked before any work
     start = time.monotonic()
     cores = write_fp_cores(args.out)
     print(f"float cores: {len(cores)} files in {args.out / 'fp'} (every op at every latency)")
