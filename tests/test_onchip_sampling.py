@@ -96,6 +96,47 @@ def test_onchip_inputs_refuse_bad_arguments():
     assert ArrayConfig(sampling="onchip").tag.endswith("_quadrotor_onchip") and ArrayConfig().tag.endswith("_quadrotor")
 
 
+def test_controller_samples_on_chip_and_averages_the_reconstructed_inputs():
+    """The on-chip controller sends the nominal and SamplingParams (batch = control step), and its
+    average is made of exactly the inputs onchip_inputs reconstructs; bad keys are refused."""
+    from host.closed_loop import open_engine
+    from host.mppi import MPPIConfig, MPPIController, rollout_weights, weighted_sequence
+    from host.scenario import load_scenario, parse_overrides
+
+    scenario = load_scenario("reach", parse_overrides(["rollouts=16", "horizon=6", "array.stage_size=3",
+                                                       "sampling_source=onchip"]))
+    cfg = scenario.array_config()
+    assert cfg.sampling == "onchip" and scenario.mppi_config().sampling_source == "onchip"
+
+    class Recorder:
+        def __init__(self):
+            self.golden, self.calls = open_engine("golden", cfg), []
+            self.cfg = cfg
+
+        def costs_sampled(self, x0, nominal, sp, params, n):
+            self.calls.append((nominal.copy(), sp))
+            return self.golden.costs_sampled(x0, nominal, sp, params, n)
+
+    engine = Recorder()
+    controller = MPPIController(engine, scenario.cost_params(), scenario.mppi_config())
+    x0 = np.array([0, 0, 0, 0, 0, 0, 1, 0, 0, 0, 0, 0, 0], np.float32)
+    for step in range(3):
+        previous = controller.u_star.copy()
+        info = controller.step(x0)
+        nominal, sp = engine.calls[-1]
+        assert sp.batch == step and sp.seed == scenario["seed"] and nominal.dtype == np.float32
+        assert np.array_equal(nominal, np.concatenate([previous[1:], previous[-1:]]).astype(np.float32))
+        u = onchip_inputs(cfg, sp, nominal, 16)
+        w = rollout_weights(engine.golden.costs(x0, u, scenario.cost_params()), "normalized", h=20.0)
+        assert np.array_equal(info.u_star, weighted_sequence(w, u))
+    with pytest.raises(ValueError, match="sampling_source 'gpu' unknown"):
+        MPPIConfig(sampling_source="gpu")
+    with pytest.raises(ValueError, match="'sampling_source' must be one of host, onchip, not 'gpu'"):
+        load_scenario("reach", {"sampling_source": "gpu"})
+    with pytest.raises(ValueError, match="seed 4294967296 outside"):
+        MPPIController(engine, scenario.cost_params(), MPPIConfig(seed=2 ** 32, sampling_source="onchip"))
+
+
 # --- the RTL: stages that draw their own inputs ------------------------------------------------------
 
 from host.closed_loop import fly, open_engine                      # noqa: E402
