@@ -33,10 +33,12 @@ def test_float_cores_lint_clean(fp_cores):
     assert report.count == 0, report.summary()
 
 
-@pytest.mark.parametrize("model, fold", [("quadrotor", None), ("double_integrator", None),
-                                         ("double_integrator", Fold(addsub=4, mul=4, cmp=0))])
-def test_small_array_lint_clean(model, fold, tmp_path):
-    design = build_array(ArrayConfig(pipelines=2, horizon=4, stage_size=2, max_rollouts=8, model=model, fold=fold))
+@pytest.mark.parametrize("model, fold, sampling", [("quadrotor", None, "host"), ("double_integrator", None, "host"),
+                                                   ("double_integrator", Fold(addsub=4, mul=4, cmp=0), "host"),
+                                                   ("double_integrator", None, "onchip")])
+def test_small_array_lint_clean(model, fold, sampling, tmp_path):
+    design = build_array(ArrayConfig(pipelines=2, horizon=4, stage_size=2, max_rollouts=8, model=model, fold=fold,
+                                     sampling=sampling))
     files = design.library.write(tmp_path)
     report = lint_modules(files, memory_limit_bytes=STUBBED_MEMORY_BYTES)
     assert report.modules == list(design.library.texts)            # each distinct module, once
