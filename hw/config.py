@@ -96,7 +96,7 @@ class ArrayConfig:
         if self.fold is not None:
             if not isinstance(self.fold, Fold):
                 raise TypeError(f"ArrayConfig fold must be None or a Fold, not {self.fold!r}")
-            self.fold.check_model(self.model)
+            self.fold.check_model(self.model, self.sampling)
 
     @property
     def stages(self):
@@ -175,11 +175,17 @@ class Fold:
         from hw.dataflow import parse_budget
         return cls(**parse_budget(text))
 
-    def check_model(self, model_name):
-        """``self`` if both stage graphs of the model can be folded on it, else ``ValueError`` naming the kind."""
+    def check_model(self, model_name, sampling="host"):
+        """``self`` if both stage graphs of the model (the rollout one with its sampler when ``sampling``
+        is ``"onchip"``) can be folded on it, else ``ValueError`` naming the kind."""
         from hw.dataflow import check_budget
         from hw.kernel import get_model, trace_stages
-        for stage, graph in zip(("rollout", "terminal"), trace_stages(get_model(model_name))):
+        from hw.kernel.sampling import trace_sampled_stage
+        model = get_model(model_name)
+        graphs = list(trace_stages(model))
+        if sampling == "onchip":
+            graphs[0] = trace_sampled_stage(model)
+        for stage, graph in zip(("rollout", "terminal"), graphs):
             try:
                 check_budget(self.budget, graph)
             except ValueError as error:
