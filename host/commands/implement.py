@@ -99,7 +99,7 @@ def result_lines(r):
                      f"{cp.get('routing_ns', 0):.2f} routing, {cp.get('from')} -> {cp.get('to')}")
     if r.get("rollout_steps_per_s"):
         lines.append(f"  throughput  {r['rollout_steps_per_s']:.4g} rollout steps/s "
-                     f"({r['rollout_steps_per_cycle']} per cycle)")
+                     f"({r['rollout_steps_per_cycle']:.4g} per cycle)")
     if r.get("cycles_per_batch_n200"):
         ms = r["iteration_ms_n200"]
         lines.append(f"  iteration   {r['cycles_per_batch_n200']} cycles for N = 200 (II {r['ii']})"
