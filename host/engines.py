@@ -8,6 +8,10 @@ the same interface and returns the same bits.
 from hw.config import ArrayConfig
 from hw.engine_protocol import EngineBase, check_batch
 from hw.kernel.golden import rollout_costs
+from hw.mppi.average import mppi_reduce
+from hw.mppi.weights import check_weighting
+
+from host.mppi.onchip import onchip_inputs
 
 __all__ = ["GoldenEngine", "check_batch"]
 
@@ -25,3 +29,16 @@ class GoldenEngine(EngineBase):
         """J (N,) float32 for x0 (nx,) float32, U (N, H, nu) float32 and params (see :mod:`hw.engine_protocol`)."""
         x0, u_seq, p = self.check_batch(x0, u_seq, params)
         return rollout_costs(self.model, x0, u_seq, p)
+
+    def mppi_step(self, x0, nominal, sp, params, n, weighting="normalized", h=20.0, lam=1.0):
+        """One whole MPPI iteration as the chip does it: :class:`hw.mppi.average.MppiResult`.
+
+        The inputs are drawn on chip (:func:`host.mppi.onchip_inputs` of ``sp``, ``nominal`` (H, nu)
+        float32 and ``n``), their costs are the golden costs, the weights (``weighting`` =
+        ``"normalized"`` with ``h``, or ``"lambda"`` with ``lam``; :mod:`hw.mppi.weights`) and u*
+        (:mod:`hw.mppi.average`) are float32, in the order the averaging hardware uses.
+        A bad weighting, h or lam raises ``ValueError`` before any work.
+        """
+        check_weighting(weighting, h, lam)
+        u_seq = onchip_inputs(self.cfg, sp, nominal, n)
+        return mppi_reduce(self.costs(x0, u_seq, params), u_seq, nominal, weighting, h, lam)
