@@ -5,7 +5,7 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 PYTEST_ARGS ?=
 
-.PHONY: test demo verilog synth implement bench soak noise-stats sweep iverilog clean
+.PHONY: test demo verilog synth implement bench soak noise-stats mppi-math sweep iverilog clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -77,6 +77,12 @@ noise-stats: $(STAMP)
 	$(BIN)/python bench/noise_stats.py
 	$(BIN)/python bench/noise_stats.py --rtl 1000000
 	$(BIN)/python bench/noise_stats.py --synth
+
+## mppi-math: accuracy of the on-chip float32 exp and reciprocal against float64 (10^6 points per
+## domain) and the Yosys area of the exp / reciprocal / weight datapaths (not in make test)
+mppi-math: $(STAMP)
+	mkdir -p build/bench
+	$(BIN)/python bench/mppi_math_accuracy.py --json build/bench/mppi_math.json --synth
 
 ## sweep: the Monte-Carlo campaign (docs/figures/sweep.sh; SEEDS=20 VSEEDS=3 WORKERS=1 by default, resumable)
 sweep: $(STAMP) iverilog

@@ -5,7 +5,10 @@ reference, ulp of float32 at f(x), subnormal ulp 2^-149 below 2^-126), its distr
 many results differ from the correctly rounded float32 by 0, 1, 2 or more units. Results that
 overflow (the correctly rounded value is inf) must be inf and are counted apart.
 
-    python bench/mppi_math_accuracy.py [--points 1000000] [--seed 1] [--json FILE]
+    python bench/mppi_math_accuracy.py [--points 1000000] [--seed 1] [--json FILE] [--synth]
+
+``--synth`` adds the Yosys xcup area (flat, out of context) of the exp, reciprocal and weight
+datapaths at the default core latencies.
 """
 
 import argparse
@@ -83,11 +86,34 @@ def specials():
     return out
 
 
+def synth_lines():
+    """Yosys xcup LUT / FF / DSP, latency and float cores of the exp, reciprocal and weight datapaths: markdown."""
+    from hw.dataflow import Datapath, trace
+    from hw.dataflow.graph import CORE_OPS
+    from hw.emit import write_verilog
+    from hw.mppi.weights import WEIGHT_INPUTS, weight_fn
+    from hw.synth import SynthUnit, synthesize
+
+    out_dir = Path(__file__).resolve().parent.parent / "build" / "synth" / "verilog" / "mppi_math"
+    cases = (("mppi_exp_dp", lambda x: {"y": [exp(x[0])]}, {"x": 1}, ()),
+             ("mppi_reciprocal_dp", lambda x: {"y": [reciprocal(x[0])]}, {"x": 1}, ()),
+             ("mppi_weight_dp", weight_fn, WEIGHT_INPUTS, ("wp",)))
+    lines = ["| datapath | float cores | LUTs | FFs | DSPs | LUT levels | latency (cycles) |", "|---|---:|---:|---:|---:|---:|---:|"]
+    for name, fn, inputs, static in cases:
+        datapath = Datapath(trace(fn, inputs, static=static))
+        cores = sum(v for op, v in datapath.graph.op_counts().items() if op in CORE_OPS)
+        r = synthesize([SynthUnit((write_verilog(datapath, name, out_dir),), name)], mode="flat")
+        lines.append(f"| {name} | {cores} | {r['luts']:,} | {r['ffs']:,} | {r['dsps']} | {r['logic_levels']} | "
+                     f"{datapath.latency} |")
+    return lines + ["", f"tool: {r['tool']}"]
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--points", type=int, default=1_000_000)
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--json", type=Path)
+    parser.add_argument("--synth", action="store_true", help="also the Yosys xcup area of the datapaths")
     args = parser.parse_args(argv)
     if args.points < 1:
         parser.error(f"--points must be >= 1, not {args.points}")
@@ -107,6 +133,9 @@ def main(argv=None):
     for name, table in results["specials"].items():
         print(name + ": " + ", ".join(f"{k} -> {v}" for k, v in table.items()))
     print(f"{time.perf_counter() - start:.1f} s")
+    if args.synth:
+        results["synth"] = synth_lines()
+        print("\n".join(results["synth"]))
     if args.json:
         args.json.write_text(json.dumps(results, indent=2))
     return results

@@ -21,8 +21,8 @@ Construction (add, sub, mul, lt, where and the uint32 ops; no FMA, no divider)
    result is subnormal: for x < 0, ``(e * 2^(n + 64)) * 2^-64``; for x >= 0, ``(e * 2^(n - 64)) * 2^64``
    (overflow to inf). 2^(n +- 64) is built from the bits of ``t``: ``(as_uint(t) + bias) << 23``.
 
-Cost: 11 mul, 6 add/sub, 3 compares, 4 selects, 2 uint32 adds; latency 33 cycles at the default
-core latencies (see :func:`exp_report` in the tests).
+Cost: 11 mul, 10 add/sub, 3 compares, 4 selects, 2 uint32 adds (and wires); latency 40 cycles at the
+default core latencies (``Datapath(...).report()``).
 """
 
 import numpy as np

@@ -19,7 +19,8 @@ Construction (add, sub, mul, lt, eq, where and the uint32 ops; no divider, no FM
 4. ``1/d = ((y * 0.5) * s) * k`` (k = 2^24 for a subnormal d, else 1): the first product is exact,
    the second rounds only when the result is subnormal, the third only on overflow.
 
-Cost: 17 mul, 13 add/sub, 2 compares, 3 selects; latency 50 cycles at the default core latencies.
+Cost: 14 mul, 12 add/sub, 2 compares, 2 selects, bit masks (wires and one LUT level); latency 43
+cycles at the default core latencies (``Datapath(...).report()``).
 """
 
 import numpy as np

@@ -5,8 +5,9 @@ Two weightings (:data:`WEIGHTINGS`), as in :mod:`host.mppi.weights` but in float
 ``normalized`` (the paper, corrected)   w_i = exp(-h (J_i - J_min) / (J_max - J_min)), h > 0
 ``lambda`` (classic MPPI)               w_i = exp(-(J_i - J_min) / lambda), lambda > 0
 
-J_min and J_max are taken over the finite costs only (:func:`cost_extrema`: i ascending, a cost
-replaces the running minimum only when strictly below it, so the first of equal values is kept).
+J_min and J_max are taken over the finite costs only (:func:`cost_extrema`: of equal values, -0
+and +0 included, the one of the lowest rollout index; so the result does not depend on the order
+the costs arrive in, and the hardware may take them as they leave the array).
 A batch without a finite cost has no weights: the caller flags it (``finite == 0``) and leaves u*
 unchanged.
 
