@@ -8,7 +8,7 @@ ascending order, adds its term ``w_i * U_i[t, c]`` (one float32 mul, rounded, th
 (``partial + w_i``). At the end the 8 partials are combined as the balanced tree
 ``((p0 + p1) + (p2 + p3)) + ((p4 + p5) + (p6 + p7))`` (:func:`hw.kernel.tree_sum`) and
 
-    u*[t, c] = tree(acc[t, c]) * reciprocal(tree(wsum))            (:func:`finish`)
+    u*[t, c] = tree(acc[t, c]) * reciprocal(tree(wsum))       (:func:`inverse_weight_sum`, :func:`finish`)
 
 Why 8 partials: an accumulator is a loop through an adder, so a partial can take a new term only
 every L_add cycles (the add core's latency, 2 by default). With the terms of consecutive rollouts in
@@ -29,7 +29,8 @@ from hw.kernel.model import tree_sum
 from .reciprocal import reciprocal
 from .weights import batch_weights
 
-__all__ = ["ACC_INTERLEAVE", "accumulate", "finish", "weighted_average", "MppiResult", "mppi_reduce"]
+__all__ = ["ACC_INTERLEAVE", "accumulate", "inverse_weight_sum", "finish", "finish_fn", "weighted_average",
+           "MppiResult", "mppi_reduce"]
 
 ACC_INTERLEAVE = 8
 
@@ -39,9 +40,25 @@ def accumulate(partial, w, u):
     return partial + w * u
 
 
-def finish(acc_partials, w_partials):
-    """u*[t, c] from its partial sums and the weight sum's partials (both :data:`ACC_INTERLEAVE` long)."""
-    return tree_sum(acc_partials) * reciprocal(tree_sum(w_partials))
+def inverse_weight_sum(w_partials):
+    """``(weight_sum, 1 / weight_sum)`` from the weight sum's :data:`ACC_INTERLEAVE` partials."""
+    total = tree_sum(w_partials)
+    return total, reciprocal(total)
+
+
+def finish(acc_partials, inverse):
+    """u*[t, c] from its :data:`ACC_INTERLEAVE` partial sums and ``1 / weight_sum``."""
+    return tree_sum(acc_partials) * inverse
+
+
+def finish_fn(acc, ws):
+    """The finishing datapath of the averaging unit: ``acc`` = the partials of one step t, partial q
+    channel c at ``q * nu + c``; ``ws`` (static) = the weight sum's partials. Outputs ``u`` (nu words)
+    and ``weight_sum``."""
+    nu = len(acc) // ACC_INTERLEAVE
+    total, inverse = inverse_weight_sum(ws)
+    return {"u": [finish([acc[q * nu + c] for q in range(ACC_INTERLEAVE)], inverse) for c in range(nu)],
+            "weight_sum": [total]}
 
 
 def weighted_average(w, u_seq):
@@ -59,8 +76,8 @@ def weighted_average(w, u_seq):
             m = block.stop - block.start
             acc[:m] = accumulate(acc[:m], w[block, None, None], u_seq[block])
             wsum[:m] = wsum[:m] + w[block]
-        total = tree_sum(list(wsum))
-        u_star = finish(list(acc), list(wsum))
+        total, inverse = inverse_weight_sum(list(wsum))
+        u_star = finish(list(acc), inverse)
     return np.asarray(u_star, dtype=np.float32), np.float32(total)
 
 
