@@ -12,16 +12,17 @@ Passes after ``start`` (cycles at the default core latencies; N = ``n``, H = hor
    with two combinational compares (a cost replaces the minimum only when strictly below it: the
    first of equal values stays, as :func:`~hw.mppi.weights.cost_extrema`), and the finite count.
    No finite cost: u* = the nominal, done (N + 4 cycles in all).
-2. **weights** (static settle + N + weight latency + 3): the weight datapath's static inputs are
-   [J_min, J_max, mode, temperature]; after its settle (the span's reciprocal) the costs stream
-   through it, one per cycle; w_i goes to a weight buffer and into weight-sum partial i mod 8.
-3. **accumulate** (N H + sampler latency + 6): for i = 0 .. N-1 (outer), t = 0 .. H-1 (inner) the
-   sampler draws U_i[t] (nu channels), w_i U_i[t, c] is added to partial (i mod 8, t, c) held in
-   eight memories of H words (read, add, write back; the same partial comes back 8 H cycles later,
-   so any add latency below 8 H works, and partials of i < 8 start at +0).
-4. **finish** (static settle + H + finish latency + 2): the weight sum's partials are static inputs
-   of the finish datapath (tree sum, reciprocal); the eight partials of each t stream through it
-   and u*[t] lands in the output registers.
+2. **weights** (weight settle + N + weight latency + add latency + 5): the weight datapath's static
+   inputs are [J_min, J_max, mode, temperature]; after its settle (the span's reciprocal) the costs
+   stream through it, one per cycle; w_i goes to a weight buffer and into weight-sum partial i mod 8.
+3. **accumulate** (sampler settle + N H + sampler latency + mul and add latencies + 4): for
+   i = 0 .. N-1 (outer), t = 0 .. H-1 (inner) the sampler draws U_i[t] (nu channels), and
+   w_i U_i[t, c] is added to partial (i mod 8, t, c), held in eight memories of H words (read, add,
+   write back; the same partial comes back 8 H cycles later, so any add latency below 8 H - 1
+   works; partials of i < 8 start at +0).
+4. **finish** (finish settle + H + finish latency + 3, then one cycle to raise ``done``): the weight
+   sum's partials are static inputs of the finish datapath (tree sum, reciprocal); the eight
+   partials of each t stream through it and u*[t] lands in the output registers.
 
 :meth:`Averager.cycles` gives the total: at the default latencies 5,652 cycles for N = 200, H = 25
 (the accumulate pass alone is N H = 5,000: one lane draws one U_i[t] per cycle). The way to the
