@@ -1,8 +1,11 @@
 """The averaging unit (hw.mppi.averager) on amaranth.sim against the golden mppi_reduce, all 32 bits
 of u*, J_min, J_max, the weight sum and the finite count, and its cycle count."""
 
+import warnings
+
 import numpy as np
 import pytest
+from amaranth.hdl import UnusedElaboratable
 
 from hw.kernel.sampling import sampled_inputs
 from hw.mppi.average import mppi_reduce
@@ -27,7 +30,8 @@ def _batches(rng):
 
 
 def test_bad_shape_refused():
-    with pytest.raises(ValueError, match="horizon must be a positive integer, not 0"):
+    with warnings.catch_warnings(), pytest.raises(ValueError, match="horizon must be a positive integer, not 0"):
+        warnings.simplefilter("ignore", UnusedElaboratable)      # the refused unit is never elaborated
         Averager(0, NU, NMAX)
 
 
