@@ -1,0 +1,102 @@
+"""Place and route (ECP5, ``hw.synth.implement``) of folded stage datapaths: LUT4 / FF / MULT18 / DP16KD / fmax.
+
+Each datapath (:class:`hw.dataflow.FoldedDatapath` on a budget, or the spatial
+:class:`hw.dataflow.Datapath` with ``spatial``) is emitted with its cores as once-emitted modules
+and implemented by :func:`hw.synth.implement.implement_design`: out of context with registered
+ports, Yosys ``synth_ecp5`` then ``nextpnr-ecp5``, cached under build/implement/cache. The cores run
+at their maximum latency (:data:`hw.fp.MAX_LATENCY`, ``--latency max``, the default) or at the
+``hw.fp`` defaults (``--latency default``). One JSON object per datapath on stdout, also appended to
+``--out`` (JSON lines) so a long sweep keeps what it finished.
+
+Usage::
+
+    .venv/bin/python bench/implement_folded.py                                 # rollout at 1,1,1 (max latency)
+    .venv/bin/python bench/implement_folded.py --stage terminal --budgets 1,1,1 4,4,1 --seeds 1
+    .venv/bin/python bench/implement_folded.py --budgets addsub=4,mul=4,cmp=1 --latency default
+"""
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+REPO_ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(REPO_ROOT))
+
+from hw.dataflow import parse_budget                        # noqa: E402
+from hw.fp import MAX_LATENCY, OPS                          # noqa: E402
+from hw.kernel import get_model, trace_stages               # noqa: E402
+from hw.synth import ecp5                                   # noqa: E402
+from hw.synth.implement import IMPLEMENT_DIR, implement_design  # noqa: E402
+from sim.datapath import hierarchical_datapath              # noqa: E402
+
+KINDS = ("addsub", "mul", "cmp")
+
+
+def budget_arg(text):
+    """``"spatial"``, ``"1,1,1"`` (addsub, mul, cmp) or ``"addsub=1,mul=1,cmp=1"`` -> budget dict or None."""
+    if text == "spatial":
+        return None
+    if "=" not in text:
+        counts = text.split(",")
+        if len(counts) != len(KINDS):
+            raise argparse.ArgumentTypeError(f"budget {text!r}: give three counts (addsub,mul,cmp) or kind=count pairs")
+        text = ",".join(f"{k}={c}" for k, c in zip(KINDS, counts))
+    try:
+        return parse_budget(text)
+    except ValueError as error:
+        raise argparse.ArgumentTypeError(str(error)) from None
+
+
+def budget_tag(budget):
+    return "spatial" if budget is None else "fold_" + "_".join(str(budget.get(k, 0)) for k in KINDS)
+
+
+def implement_stage(model_name, stage, budget, latency, device, seeds, timeout_s):
+    """:func:`implement_design` result of one stage datapath, with the fold's schedule figures."""
+    graph = trace_stages(get_model(model_name))[0 if stage == "rollout" else 1]
+    latencies = {op: MAX_LATENCY[op] for op in OPS} if latency == "max" else None
+    name = f"{model_name}_{stage}_{budget_tag(budget)}_lat{latency}"
+    datapath, library = hierarchical_datapath(graph, name, latencies=latencies, budget=budget)
+    files = library.write(IMPLEMENT_DIR / "verilog" / "folded" / name)
+    wall = time.monotonic()
+    result = implement_design(files, name, device, seeds, timeout_s=timeout_s, jobs=1,
+                              rollout_steps_per_cycle=None)
+    fold = {"ii": 1, "latency_cycles": datapath.latency} if budget is None else {
+        "ii": datapath.ii, "ii_bound": datapath.ii_bound, "latency_cycles": datapath.latency,
+        "interleave": datapath.interleave, "mux_bits": datapath.mux_bits, "storage_bits": datapath.storage_bits,
+        "units_used": datapath.units_used}
+    return {"name": name, "model": model_name, "stage": stage, "budget": budget, "core_latency": latency,
+            **fold, **{k: result.get(k) for k in ("fits", "lut4", "ff", "mult18", "dp16kd", "lutram", "lut4_pct",
+                                                  "fmax_mhz", "fmax_best_mhz", "fmax_by_seed", "critical_path",
+                                                  "pnr_seconds", "synth_seconds", "cached", "message", "tool",
+                                                  "yosys")},
+            "wall_s": round(time.monotonic() - wall, 1)}
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--model", default="quadrotor")
+    parser.add_argument("--stage", default="rollout", choices=["rollout", "terminal"])
+    parser.add_argument("--budgets", nargs="+", type=budget_arg, default=[budget_arg("1,1,1")],
+                        help="budgets as addsub,mul,cmp (e.g. 4,4,1), kind=count pairs, or 'spatial'")
+    parser.add_argument("--latency", default="max", choices=["max", "default"], help="core latencies")
+    parser.add_argument("--device", default="ecp5-85")
+    parser.add_argument("--seeds", type=int, default=1)
+    parser.add_argument("--timeout", type=float, default=None, help="seconds per nextpnr run")
+    parser.add_argument("--out", type=Path, default=REPO_ROOT / "build" / "implement_folded.jsonl")
+    args = parser.parse_args(argv)
+    ecp5.get_device(args.device)  # a bad device fails here, before any Verilog
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    for budget in args.budgets:
+        row = implement_stage(args.model, args.stage, budget, args.latency, args.device, args.seeds, args.timeout)
+        line = json.dumps(row)
+        print(line, flush=True)
+        with args.out.open("a") as f:
+            f.write(line + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
