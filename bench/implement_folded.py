@@ -13,10 +13,22 @@ Usage::
     .venv/bin/python bench/implement_folded.py                                 # rollout at 1,1,1 (max latency)
     .venv/bin/python bench/implement_folded.py --stage terminal --budgets 1,1,1 4,4,1 --seeds 1
     .venv/bin/python bench/implement_folded.py --budgets addsub=4,mul=4,cmp=1 --latency default
+    .venv/bin/python bench/implement_folded.py --glue      # the array's other modules (Yosys synth_ecp5 only)
+    .venv/bin/python bench/implement_folded.py --predict   # fit and N = 200 iteration time from the rows so far
+
+``--glue`` synthesises, module by module (:func:`hw.synth.synthesize`, family ``ecp5``), every module of
+the spatial array P = 1, H = ``--horizon``, S = ``--stage-size``, NMAX = ``--max-rollouts`` except the
+stage datapaths and their float cores: the stage (input bank, recirculation), terminal wrapper,
+pipeline and array top (register file, loader, scheduler, arbiter). ``--predict`` adds, per budget
+with a placed rollout and terminal row, glue + rollout + terminal against the device, and the MPPI
+iteration time of N = 200 rollouts, ``cycles = N * S * II + S * latency + terminal latency`` (a folded
+stage takes one rollout every ``S * II`` cycles; the last one needs S passes of the datapath's
+latency, then the terminal), at the lower of the two datapaths' measured fmax.
 """
 
 import argparse
 import json
+import re
 import sys
 import time
 from pathlib import Path
@@ -75,6 +87,50 @@ def implement_stage(model_name, stage, budget, latency, device, seeds, timeout_s
             "wall_s": round(time.monotonic() - wall, 1)}
 
 
+DATAPATH_MODULE = re.compile(r"^(fp32_|\w+_(rollout|terminal)_dp$)")
+
+
+def array_glue(model_name, horizon, stage_size, max_rollouts, device):
+    """ECP5 per-module Yosys counts of the array's modules other than the datapaths and cores (see ``--glue``)."""
+    from hw.config import ArrayConfig
+    from hw.rollout.emit import build_array
+    from hw.synth import synthesize
+    from hw.synth.hierarchy import units_from_hierarchy
+    cfg = ArrayConfig(pipelines=1, horizon=horizon, stage_size=stage_size, max_rollouts=max_rollouts, model=model_name)
+    design = build_array(cfg)
+    files = design.library.write(IMPLEMENT_DIR / "verilog" / "glue" / cfg.tag)
+    units = [u for u in units_from_hierarchy(files, design.top) if not DATAPATH_MODULE.match(u.module)]
+    result = synthesize(units, mode="per-module", jobs=1, device=device, family="ecp5")
+    return {"name": f"glue_{cfg.tag}", "stage": "glue", "model": model_name, "horizon": horizon,
+            "stage_size": stage_size, "max_rollouts": max_rollouts, "modules": [u.module for u in units],
+            **{k: result[k] for k in ecp5.RESOURCE_NAMES}, "tool": result["tool"]}
+
+
+def predict(rows, device, n=200, stage_size=25):
+    """Per budget and core latency with a rollout and a terminal row (and the latest glue row): the array's fit and time."""
+    device = ecp5.get_device(device)
+    latest = {}
+    for r in rows:
+        latest[(r["stage"], json.dumps(r.get("budget"), sort_keys=True), r.get("core_latency"))] = r
+    glue = [r for (stage, _, _), r in latest.items() if stage == "glue"]
+    if not glue:
+        raise SystemExit("no glue row yet: run with --glue first")
+    glue = glue[-1]
+    out = []
+    for (stage, budget, lat), roll in latest.items():
+        term = latest.get(("terminal", budget, lat))
+        if stage != "rollout" or term is None or not roll.get("fits") or not term.get("fits"):
+            continue
+        total = {k: roll[k] + term[k] + glue[k] for k in ("lut4", "ff", "mult18", "dp16kd")}
+        fmax = min(roll["fmax_mhz"], term["fmax_mhz"])
+        cycles = n * stage_size * roll["ii"] + stage_size * roll["latency_cycles"] + term["latency_cycles"]
+        out.append({"budget": json.loads(budget), "core_latency": lat, "ii": roll["ii"], **total,
+                    "lut4_pct": round(100 * total["lut4"] / device.lut4, 1),
+                    "fits": all(total[k] <= getattr(device, k) for k in total), "fmax_mhz": fmax,
+                    "cycles_n200": cycles, "iteration_ms_n200": round(cycles / (fmax * 1e3), 3)})
+    return out
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--model", default="quadrotor")
@@ -85,12 +141,25 @@ def main(argv=None):
     parser.add_argument("--device", default="ecp5-85")
     parser.add_argument("--seeds", type=int, default=1)
     parser.add_argument("--timeout", type=float, default=None, help="seconds per nextpnr run")
+    parser.add_argument("--glue", action="store_true", help="synthesise the array's non-datapath modules")
+    parser.add_argument("--predict", action="store_true", help="predict the array's fit and time from --out")
+    parser.add_argument("--horizon", type=int, default=25)
+    parser.add_argument("--stage-size", type=int, default=25)
+    parser.add_argument("--max-rollouts", type=int, default=256)
     parser.add_argument("--out", type=Path, default=REPO_ROOT / "build" / "implement_folded.jsonl")
     args = parser.parse_args(argv)
     ecp5.get_device(args.device)  # a bad device fails here, before any Verilog
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    for budget in args.budgets:
-        row = implement_stage(args.model, args.stage, budget, args.latency, args.device, args.seeds, args.timeout)
+    if args.predict:
+        rows = [json.loads(line) for line in args.out.read_text().splitlines() if line.strip()]
+        for row in predict(rows, args.device, stage_size=args.stage_size):
+            print(json.dumps(row))
+        return 0
+    jobs = [lambda: array_glue(args.model, args.horizon, args.stage_size, args.max_rollouts, args.device)] if args.glue \
+        else [lambda b=b: implement_stage(args.model, args.stage, b, args.latency, args.device, args.seeds, args.timeout)
+              for b in args.budgets]
+    for job in jobs:
+        row = job()
         line = json.dumps(row)
         print(line, flush=True)
         with args.out.open("a") as f:

@@ -15,6 +15,10 @@ Hardware, per the schedule:
   for ``sub``: IEEE ``a - b`` is ``a + (-b)``, NaNs canonical either way; a ``cmp`` unit holds one
   core per comparison the graph uses, its result picked by phase). Each operand port has a
   multiplexer over the values the unit reads, its select a constant table indexed by the phase.
+  Every such table (selects, the ``sub`` flips, the storage enables) is a register loaded with the
+  next phase's row, so selects and enables come straight from flip-flops: with combinational tables
+  the phase decoder sat on the critical path (58 MHz on ECP5 for the quadrotor rollout at (1, 1, 1)
+  and the cores' maximum latencies).
 - Storage for live values: every value (unit result, input word, logic result) that is read after
   the cycle it appears is captured in a chain of registers enabled once per ``ii`` cycles, on its
   own phase; entry ``j`` holds the value of the set that produced it ``j + 1`` strides ago, so a
@@ -171,16 +175,30 @@ class FoldedDatapath(wiring.Component):
             return live[node] if j < 0 else chains[node][j]
 
         def table(name, width, rows):
-            """A constant table indexed by the phase (``None`` rows: don't care, 0)."""
-            sig = Signal(width, name=name)
+            """A constant table indexed by the phase (``None`` rows: don't care, 0), as a register.
+
+            Loaded with the next phase's row, so on every cycle it holds the row of the phase now
+            (its reset value is row 0, the phase after reset): a select reaches its multiplexer
+            straight from a flip-flop, not through the phase counter's decoder.
+            """
+            rows = [row or 0 for row in rows]
+            sig = Signal(width, name=name, init=rows[0])
             with m.Switch(phase):
-                for p, row in enumerate(rows):
-                    if row:
+                for p in range(ii):
+                    if rows[(p + 1) % ii]:
                         with m.Case(p):
-                            m.d.comb += sig.eq(row)
+                            m.d.sync += sig.eq(rows[(p + 1) % ii])
                 with m.Default():                 # a complete case statement (Verilator CASEINCOMPLETE)
-                    m.d.comb += sig.eq(0)
+                    m.d.sync += sig.eq(0)
             return sig
+
+        enables = {}
+
+        def enable(p):
+            """1 on the cycles where the phase is ``p``: one register per phase, shared by every chain."""
+            if p not in enables:
+                enables[p] = table(f"phase_is_{p}", 1, [int(q == p) for q in range(ii)])
+            return enables[p]
 
         def select(target, sel, values):
             """``target`` = ``values[sel]``, the last value also for any select beyond."""
@@ -197,7 +215,7 @@ class FoldedDatapath(wiring.Component):
                 return
             width = len(live[i])
             regs = [Signal(width, name=f"n{i}_s{j}", reset_less=True) for j in range(self._depth[i])]
-            with m.If(phase == s.ready[i] % ii):
+            with m.If(enable(s.ready[i] % ii)):
                 m.d.sync += [dst.eq(src) for dst, src in zip(regs, [live[i]] + regs[:-1])]
             chains[i] = regs
 
