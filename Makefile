@@ -5,7 +5,7 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 PYTEST_ARGS ?=
 
-.PHONY: test demo verilog synth implement bench soak noise-stats sweep iverilog clean
+.PHONY: test demo verilog synth implement implement-folded area-throughput bench soak noise-stats sweep iverilog clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -58,6 +58,21 @@ SEEDS  ?= 3
 implement: $(STAMP)
 	-$(BIN)/mppi-accel implement --unit $(UNIT) $(SHAPE) --device $(DEVICE) --seeds $(SEEDS)
 	$(BIN)/python bench/implement_cores.py --device $(DEVICE) --seeds $(SEEDS)
+
+## implement-folded: ECP5 place and route of the folded quadrotor rollout and terminal datapaths (cores at
+## their maximum latency) on FOLD_BUDGETS, the array's other modules, and the array's predicted fit and
+## N = 200 iteration time (build/implement_folded.jsonl; about 10 min of nextpnr per 16,16,2 datapath)
+FOLD_BUDGETS ?= 1,1,1 4,4,1 8,8,1 16,16,2
+implement-folded: $(STAMP)
+	$(BIN)/python bench/implement_folded.py --glue --device $(DEVICE)
+	$(BIN)/python bench/implement_folded.py --stage rollout --budgets $(FOLD_BUDGETS) --device $(DEVICE) --seeds 1
+	$(BIN)/python bench/implement_folded.py --stage terminal --budgets $(FOLD_BUDGETS) --device $(DEVICE) --seeds 1
+	$(BIN)/python bench/implement_folded.py --predict --device $(DEVICE)
+
+## area-throughput: U55C (Yosys xcup) LUTs vs rollout-steps per cycle of spatial and folded arrays:
+## docs/figures/area_throughput.png and .md
+area-throughput: $(STAMP)
+	$(BIN)/python bench/area_throughput.py
 
 ## bench: array throughput for the paper's Table I shapes (cycles, build time, simulation speed)
 bench: $(STAMP)

@@ -21,3 +21,5 @@ for s in reach obstacle; do
     for f in trajectory_3d position inputs; do cp build/runs/$s/$f.png $FIG/${s}_$f.png; done
     cp build/runs/$s/metrics.json $FIG/${s}_metrics.json
 done
+# The area/throughput figure (Yosys xcup, ~20 min uncached; not part of the ~90 s above):
+#   .venv/bin/python bench/area_throughput.py      (or make area-throughput)
