@@ -46,7 +46,7 @@ MAX_ROLLOUTS = 256
 #: Folding budgets (addsub, mul, cmp), from one unit per kind to the issue's largest.
 BUDGETS = ("1,1,1", "2,2,1", "4,4,1", "8,8,1", "16,16,2")
 #: Array shapes (P, K, S) for the folded designs, beside the paper's five (spatial and folded).
-FOLDED_SHAPES = ((1, 1, 25), (4, 1, 25), (1, 5, 5), (1, 25, 1))
+FOLDED_SHAPES = ((1, 1, 25), (4, 1, 25))
 _DATAPATH = ("fp32_", "_rollout_dp", "_terminal_dp")
 
 

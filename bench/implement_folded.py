@@ -65,21 +65,36 @@ def budget_tag(budget):
     return "spatial" if budget is None else "fold_" + "_".join(str(budget.get(k, 0)) for k in KINDS)
 
 
-def implement_stage(model_name, stage, budget, latency, device, seeds, timeout_s):
-    """:func:`implement_design` result of one stage datapath, with the fold's schedule figures."""
+def implement_stage(model_name, stage, budget, latency, device, seeds, timeout_s, yosys_only=False):
+    """:func:`implement_design` result of one stage datapath, with the fold's schedule figures.
+
+    ``yosys_only``: only the per-module ``synth_ecp5`` estimate (the datapath's own logic once, each
+    core module times its instances; step (1) of :func:`implement_design`), no placement: counts
+    before packing, no fmax (``counts_from`` = ``"yosys per-module"``).
+    """
     graph = trace_stages(get_model(model_name))[0 if stage == "rollout" else 1]
     latencies = {op: MAX_LATENCY[op] for op in OPS} if latency == "max" else None
     name = f"{model_name}_{stage}_{budget_tag(budget)}_lat{latency}"
     datapath, library = hierarchical_datapath(graph, name, latencies=latencies, budget=budget)
     files = library.write(IMPLEMENT_DIR / "verilog" / "folded" / name)
     wall = time.monotonic()
-    result = implement_design(files, name, device, seeds, timeout_s=timeout_s, jobs=1,
-                              rollout_steps_per_cycle=None)
+    if yosys_only:
+        from hw.synth import synthesize
+        from hw.synth.hierarchy import units_from_hierarchy
+        estimate = synthesize(units_from_hierarchy(files, name), mode="per-module", jobs=1, device=device,
+                              family="ecp5")
+        result = {**{k: estimate[k] for k in ecp5.RESOURCE_NAMES}, "fits": not estimate["fit_problems"],
+                  "counts_from": "yosys per-module", "tool": estimate["tool"],
+                  "lut4_pct": round(100 * estimate["lut4"] / ecp5.get_device(device).lut4, 4)}
+    else:
+        result = implement_design(files, name, device, seeds, timeout_s=timeout_s, jobs=1,
+                                  rollout_steps_per_cycle=None)
     fold = {"ii": 1, "latency_cycles": datapath.latency} if budget is None else {
         "ii": datapath.ii, "ii_bound": datapath.ii_bound, "latency_cycles": datapath.latency,
         "interleave": datapath.interleave, "mux_bits": datapath.mux_bits, "storage_bits": datapath.storage_bits,
         "units_used": datapath.units_used}
     return {"name": name, "model": model_name, "stage": stage, "budget": budget, "core_latency": latency,
+            "counts_from": result.get("counts_from", "nextpnr"),
             **fold, **{k: result.get(k) for k in ("fits", "lut4", "ff", "mult18", "dp16kd", "lutram", "lut4_pct",
                                                   "fmax_mhz", "fmax_best_mhz", "fmax_by_seed", "critical_path",
                                                   "pnr_seconds", "synth_seconds", "cached", "message", "tool",
@@ -111,23 +126,25 @@ def predict(rows, device, n=200, stage_size=25):
     device = ecp5.get_device(device)
     latest = {}
     for r in rows:
-        latest[(r["stage"], json.dumps(r.get("budget"), sort_keys=True), r.get("core_latency"))] = r
-    glue = [r for (stage, _, _), r in latest.items() if stage == "glue"]
+        latest[(r["stage"], json.dumps(r.get("budget"), sort_keys=True), r.get("core_latency"),
+                r.get("counts_from", "nextpnr"))] = r
+    glue = [r for (stage, *_), r in latest.items() if stage == "glue"]
     if not glue:
         raise SystemExit("no glue row yet: run with --glue first")
     glue = glue[-1]
     out = []
-    for (stage, budget, lat), roll in latest.items():
-        term = latest.get(("terminal", budget, lat))
-        if stage != "rollout" or term is None or not roll.get("fits") or not term.get("fits"):
+    for (stage, budget, lat, source), roll in latest.items():
+        term = latest.get(("terminal", budget, lat, source))
+        if stage != "rollout" or term is None:
             continue
         total = {k: roll[k] + term[k] + glue[k] for k in ("lut4", "ff", "mult18", "dp16kd")}
-        fmax = min(roll["fmax_mhz"], term["fmax_mhz"])
+        fmaxes = (roll.get("fmax_mhz"), term.get("fmax_mhz"))
+        fmax = None if None in fmaxes else min(fmaxes)
         cycles = n * stage_size * roll["ii"] + stage_size * roll["latency_cycles"] + term["latency_cycles"]
-        out.append({"budget": json.loads(budget), "core_latency": lat, "ii": roll["ii"], **total,
-                    "lut4_pct": round(100 * total["lut4"] / device.lut4, 1),
+        out.append({"budget": json.loads(budget), "core_latency": lat, "counts_from": source, "ii": roll["ii"],
+                    **total, "lut4_pct": round(100 * total["lut4"] / device.lut4, 1),
                     "fits": all(total[k] <= getattr(device, k) for k in total), "fmax_mhz": fmax,
-                    "cycles_n200": cycles, "iteration_ms_n200": round(cycles / (fmax * 1e3), 3)})
+                    "cycles_n200": cycles, "iteration_ms_n200": round(cycles / (fmax * 1e3), 3) if fmax else None})
     return out
 
 
@@ -141,6 +158,7 @@ def main(argv=None):
     parser.add_argument("--device", default="ecp5-85")
     parser.add_argument("--seeds", type=int, default=1)
     parser.add_argument("--timeout", type=float, default=None, help="seconds per nextpnr run")
+    parser.add_argument("--yosys-only", action="store_true", help="per-module synth_ecp5 counts, no placement")
     parser.add_argument("--glue", action="store_true", help="synthesise the array's non-datapath modules")
     parser.add_argument("--predict", action="store_true", help="predict the array's fit and time from --out")
     parser.add_argument("--horizon", type=int, default=25)
@@ -156,7 +174,8 @@ def main(argv=None):
             print(json.dumps(row))
         return 0
     jobs = [lambda: array_glue(args.model, args.horizon, args.stage_size, args.max_rollouts, args.device)] if args.glue \
-        else [lambda b=b: implement_stage(args.model, args.stage, b, args.latency, args.device, args.seeds, args.timeout)
+        else [lambda b=b: implement_stage(args.model, args.stage, b, args.latency, args.device, args.seeds, args.timeout,
+                                              args.yosys_only)
               for b in args.budgets]
     for job in jobs:
         row = job()
