@@ -15,10 +15,12 @@ Hardware, per the schedule:
   for ``sub``: IEEE ``a - b`` is ``a + (-b)``, NaNs canonical either way; a ``cmp`` unit holds one
   core per comparison the graph uses, its result picked by phase). Each operand port has a
   multiplexer over the values the unit reads, its select a constant table indexed by the phase.
-  Every such table (selects, the ``sub`` flips, the storage enables) is a register loaded with the
-  next phase's row, so selects and enables come straight from flip-flops: with combinational tables
-  the phase decoder sat on the critical path (58 MHz on ECP5 for the quadrotor rollout at (1, 1, 1)
-  and the cores' maximum latencies).
+  A unit of latency ``L >= 1`` registers its operands after the multiplexers and holds a core of
+  latency ``L - 1``: the unit's latency (so the schedule) is unchanged, and the multiplexer is
+  timed to its own register instead of in series with the core's first section (on ECP5, the
+  quadrotor rollout at (1, 1, 1) and the cores' maximum latencies: 58 MHz with the multiplexer
+  feeding the core directly). A register on the selects instead bought nothing there (54 MHz, and
+  3,000 more LUT4, as Yosys no longer merges the phase decoder into the multiplexers).
 - Storage for live values: every value (unit result, input word, logic result) that is read after
   the cycle it appears is captured in a chain of registers enabled once per ``ii`` cycles, on its
   own phase; entry ``j`` holds the value of the set that produced it ``j + 1`` strides ago, so a
@@ -175,30 +177,16 @@ class FoldedDatapath(wiring.Component):
             return live[node] if j < 0 else chains[node][j]
 
         def table(name, width, rows):
-            """A constant table indexed by the phase (``None`` rows: don't care, 0), as a register.
-
-            Loaded with the next phase's row, so on every cycle it holds the row of the phase now
-            (its reset value is row 0, the phase after reset): a select reaches its multiplexer
-            straight from a flip-flop, not through the phase counter's decoder.
-            """
-            rows = [row or 0 for row in rows]
-            sig = Signal(width, name=name, init=rows[0])
+            """A constant table indexed by the phase (``None`` rows: don't care, 0)."""
+            sig = Signal(width, name=name)
             with m.Switch(phase):
-                for p in range(ii):
-                    if rows[(p + 1) % ii]:
+                for p, row in enumerate(rows):
+                    if row:
                         with m.Case(p):
-                            m.d.sync += sig.eq(rows[(p + 1) % ii])
+                            m.d.comb += sig.eq(row)
                 with m.Default():                 # a complete case statement (Verilator CASEINCOMPLETE)
-                    m.d.sync += sig.eq(0)
+                    m.d.comb += sig.eq(0)
             return sig
-
-        enables = {}
-
-        def enable(p):
-            """1 on the cycles where the phase is ``p``: one register per phase, shared by every chain."""
-            if p not in enables:
-                enables[p] = table(f"phase_is_{p}", 1, [int(q == p) for q in range(ii)])
-            return enables[p]
 
         def select(target, sel, values):
             """``target`` = ``values[sel]``, the last value also for any select beyond."""
@@ -215,9 +203,20 @@ class FoldedDatapath(wiring.Component):
                 return
             width = len(live[i])
             regs = [Signal(width, name=f"n{i}_s{j}", reset_less=True) for j in range(self._depth[i])]
-            with m.If(enable(s.ready[i] % ii)):
+            with m.If(phase == s.ready[i] % ii):
                 m.d.sync += [dst.eq(src) for dst, src in zip(regs, [live[i]] + regs[:-1])]
             chains[i] = regs
+
+        def registered(name, value):
+            reg = Signal(32, name=name, reset_less=True)
+            m.d.sync += reg.eq(value)
+            return reg
+
+        def operands(core, lat, name, a, b):
+            """Drive ``core``'s operands: through a register when the unit's latency ``lat`` >= 1."""
+            if lat > 0:
+                a, b = registered(f"{name}_a_r", a), registered(f"{name}_b_r", b)
+            m.d.comb += [core.a.eq(a), core.b.eq(b), core.i_valid.eq(1)]
 
         used = set(unit for unit in s.unit if unit is not None)
         units = {}
@@ -233,21 +232,24 @@ class FoldedDatapath(wiring.Component):
         for (kind, u), (a, b) in units.items():
             if (kind, u) not in used:
                 continue                      # a unit the schedule never uses is not built
+            lat = s.unit_latency[kind]
             if kind == "addsub":
                 flip = table(f"addsub{u}_sub", 1, self._phase_rows(kind, u, lambda op: op == "sub"))
-                core = self._core_factory("add", s.unit_latency[kind])
+                core = self._core_factory("add", lat - (lat > 0))
                 m.submodules[f"addsub{u}"] = core
-                m.d.comb += [core.a.eq(a), core.b.eq(Cat(b[:31], b[31] ^ flip)), core.i_valid.eq(1)]
+                operands(core, lat, f"addsub{u}", a, Cat(b[:31], b[31] ^ flip))
                 results[kind, u] = core.z
             elif kind == "mul":
-                core = self._core_factory("mul", s.unit_latency[kind])
+                core = self._core_factory("mul", lat - (lat > 0))
                 m.submodules[f"mul{u}"] = core
-                m.d.comb += [core.a.eq(a), core.b.eq(b), core.i_valid.eq(1)]
+                operands(core, lat, f"mul{u}", a, b)
                 results[kind, u] = core.z
             else:
                 outs = []
+                if lat > 0:                   # one operand register for all the unit's comparisons
+                    a, b = registered(f"cmp{u}_a_r", a), registered(f"cmp{u}_b_r", b)
                 for op in cmp_ops:
-                    core = self._core_factory(op, s.unit_latency[kind])
+                    core = self._core_factory(op, lat - (lat > 0))
                     m.submodules[f"cmp{u}_{op}"] = core
                     m.d.comb += [core.a.eq(a), core.b.eq(b), core.i_valid.eq(1)]
                     outs.append(core.z)
