@@ -8,8 +8,8 @@ the default hook builds every component in place, so ``amaranth.sim`` can run th
 
 from dataclasses import dataclass
 
-from hw.dataflow import Datapath
-from hw.fp import core_name, make_core
+from hw.dataflow import CORE_OPS, Datapath, FoldedDatapath, ii_bound, modulo_schedule, schedule
+from hw.fp import MAX_LATENCY, core_name, make_core, resolve_latency
 from hw.kernel import trace_stages
 
 from .array import RolloutArray, check_widths
@@ -17,8 +17,9 @@ from .interfaces import index_bits
 from .pipeline import Pipeline
 from .stage import RolloutStage
 from .terminal import TerminalStage
+from .timing import ArrayTiming, loop_cycles
 
-__all__ = ["AssembledArray", "assemble_array", "inline"]
+__all__ = ["AssembledArray", "assemble_array", "array_timing", "inline"]
 
 
 def inline(name, build, separate=False):
@@ -36,6 +37,47 @@ class AssembledArray:
     loop_cycles: int              # L: stage recirculation period
     rollouts_per_pipeline: int    # R
     settle_cycles: int            # cycles parameters need after a write (static subexpressions)
+    ii: int = 1                   # cycles between input sets of every datapath (1: spatial)
+
+    @property
+    def timing(self):
+        """The :class:`~.timing.ArrayTiming` of this array."""
+        cfg = self.array.cfg
+        return ArrayTiming(cfg.pipelines, cfg.horizon, cfg.stage_size, self.ii, self.rollout_latency,
+                           self.terminal_latency, self.settle_cycles)
+
+
+def _compiler(cfg, rollout_graph, terminal_graph, latencies, core):
+    """``(compile(graph) -> datapath, ii)`` for ``cfg``: spatial, or folded on ``cfg.fold`` at the
+    larger of the two graphs' resource bounds (see :func:`assemble_array`)."""
+    fold = cfg.fold
+    if fold is None:
+        return lambda graph: Datapath(graph, latencies, core_factory=core), 1
+    ii = max(ii_bound(rollout_graph, fold.budget), ii_bound(terminal_graph, fold.budget))
+    folded_latencies = {**MAX_LATENCY, **(latencies or {})}
+    return lambda graph: FoldedDatapath(graph, fold.budget, folded_latencies, core_factory=core, ii=ii), ii
+
+
+def array_timing(cfg, latencies=None):
+    """The :class:`~.timing.ArrayTiming` of the array :func:`assemble_array` builds for ``cfg``, from the
+    datapaths' schedules alone (no component is built: well under a second for the quadrotor)."""
+    rollout_graph, terminal_graph = trace_stages(cfg.build_model())
+    if cfg.fold is None:
+        resolved = {op: resolve_latency(op, (latencies or {}).get(op)) for op in CORE_OPS}
+        figures = []
+        for graph in (rollout_graph, terminal_graph):
+            ready, _, settle = schedule(graph, resolved)
+            figures.append((max((ready[i] for idx in graph.outputs.values() for i in idx if ready[i] is not None),
+                                default=0), settle))
+        ii = 1
+    else:
+        ii = max(ii_bound(rollout_graph, cfg.fold.budget), ii_bound(terminal_graph, cfg.fold.budget))
+        folded = {**MAX_LATENCY, **(latencies or {})}
+        figures = [(modulo_schedule(graph, cfg.fold.budget, folded, ii).latency, 0)
+                   for graph in (rollout_graph, terminal_graph)]
+    (rollout, rollout_settle), (terminal, terminal_settle) = figures
+    return ArrayTiming(cfg.pipelines, cfg.horizon, cfg.stage_size, ii, rollout, terminal,
+                       max(rollout_settle, terminal_settle))
 
 
 def assemble_array(cfg, model, latencies=None, instance=inline, name=None):
@@ -45,16 +87,24 @@ def assemble_array(cfg, model, latencies=None, instance=inline, name=None):
     makes a new one. ``name`` prefixes the module names (default ``model.name``; the emitter passes
     :attr:`hw.config.ArrayConfig.model_tag`, which carries the vehicle's hash). Widths are checked
     (:func:`~.array.check_widths`) before anything is built.
+
+    Folded (``cfg.fold`` a :class:`hw.config.Fold`): both datapaths are
+    :class:`~hw.dataflow.FoldedDatapath` on that budget, at one initiation interval (the larger of
+    their resource bounds, so their phases agree; see :mod:`.timing`). Their cores default to
+    :data:`hw.fp.MAX_LATENCY` (``latencies`` overrides per op): a folded design is built for the
+    clock, and interleaving several rollouts in the shared units hides the latency, which costs only
+    a longer loop, not throughput.
     """
     name = name or model.name
     check_widths(cfg, model.nx, model.params.size)
     rollout_graph, terminal_graph = trace_stages(model)
     core = lambda op, latency: instance(core_name(op, latency), lambda: make_core(op, latency))
+    compile_graph, ii = _compiler(cfg, rollout_graph, terminal_graph, latencies, core)
 
     def datapaths(graph):
         """The first datapath (for its numbers) and a builder handing it out first, then fresh ones."""
-        first = [Datapath(graph, latencies, core_factory=core)]
-        return first[0], lambda: first.pop() if first else Datapath(graph, latencies, core_factory=core)
+        first = [compile_graph(graph)]
+        return first[0], lambda: first.pop() if first else compile_graph(graph)
 
     rollout_dp, make_rollout_dp = datapaths(rollout_graph)
     terminal_dp, make_terminal_dp = datapaths(terminal_graph)
@@ -66,11 +116,11 @@ def assemble_array(cfg, model, latencies=None, instance=inline, name=None):
 
     def make_stage():
         dp = instance(f"{name}_rollout_dp", make_rollout_dp, separate=True)
-        return RolloutStage(dp, rollout_dp.latency, nx, nu, n_p, S, R)
+        return RolloutStage(dp, rollout_dp.latency, nx, nu, n_p, S, R, ii)
 
     def make_terminal():
         dp = instance(f"{name}_terminal_dp", make_terminal_dp, separate=True)
-        return TerminalStage(dp, terminal_dp.latency, nx, n_p, idx)
+        return TerminalStage(dp, terminal_dp.latency, nx, n_p, idx, ii)
 
     def make_pipeline():
         stages = [instance(f"{name}_stage_s{S}_r{R}", make_stage) for _ in range(K)]
@@ -78,6 +128,6 @@ def assemble_array(cfg, model, latencies=None, instance=inline, name=None):
         return Pipeline(stages, terminal, nx, nu, n_p, idx, S, R)
 
     pipes = [instance(f"{name}_pipeline_k{K}_s{S}_r{R}", make_pipeline) for _ in range(cfg.pipelines)]
-    loop = rollout_dp.latency + 1
-    array = RolloutArray(cfg, pipes, nx, nu, n_p, loop, R, settle)
-    return AssembledArray(array, rollout_dp.latency, terminal_dp.latency, loop, R, settle)
+    loop = loop_cycles(rollout_dp.latency, ii)
+    array = RolloutArray(cfg, pipes, nx, nu, n_p, loop, R, settle, ii)
+    return AssembledArray(array, rollout_dp.latency, terminal_dp.latency, loop, R, settle, ii)
