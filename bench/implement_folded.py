@@ -20,10 +20,11 @@ Usage::
 the spatial array P = 1, H = ``--horizon``, S = ``--stage-size``, NMAX = ``--max-rollouts`` except the
 stage datapaths and their float cores: the stage (input bank, recirculation), terminal wrapper,
 pipeline and array top (register file, loader, scheduler, arbiter). ``--predict`` adds, per budget
-with a placed rollout and terminal row, glue + rollout + terminal against the device, and the MPPI
-iteration time of N = 200 rollouts, ``cycles = N * S * II + S * latency + terminal latency`` (a folded
-stage takes one rollout every ``S * II`` cycles; the last one needs S passes of the datapath's
-latency, then the terminal), at the lower of the two datapaths' measured fmax.
+with a rollout and a terminal row (placed, or ``--yosys-only`` estimates, kept apart), glue + rollout +
+terminal against the device, and the MPPI iteration time of N = 200 rollouts from the array's static
+schedule (:meth:`hw.rollout.timing.ArrayTiming.batch_cycles`, P = 1: about ``N * S * II``, a folded
+stage taking one rollout every ``S * II`` cycles) at the lower of the two datapaths' measured fmax.
+The terminal row is folded at its own bound II; the array folds it at the rollout's II (same units).
 """
 
 import argparse
@@ -39,6 +40,7 @@ sys.path.insert(0, str(REPO_ROOT))
 from hw.dataflow import parse_budget                        # noqa: E402
 from hw.fp import MAX_LATENCY, OPS                          # noqa: E402
 from hw.kernel import get_model, trace_stages               # noqa: E402
+from hw.rollout.timing import ArrayTiming                   # noqa: E402
 from hw.synth import ecp5                                   # noqa: E402
 from hw.synth.implement import IMPLEMENT_DIR, implement_design  # noqa: E402
 from sim.datapath import hierarchical_datapath              # noqa: E402
@@ -121,7 +123,7 @@ def array_glue(model_name, horizon, stage_size, max_rollouts, device):
             **{k: result[k] for k in ecp5.RESOURCE_NAMES}, "tool": result["tool"]}
 
 
-def predict(rows, device, n=200, stage_size=25):
+def predict(rows, device, n=200, horizon=25, stage_size=25):
     """Per budget and core latency with a rollout and a terminal row (and the latest glue row): the array's fit and time."""
     device = ecp5.get_device(device)
     latest = {}
@@ -140,7 +142,8 @@ def predict(rows, device, n=200, stage_size=25):
         total = {k: roll[k] + term[k] + glue[k] for k in ("lut4", "ff", "mult18", "dp16kd")}
         fmaxes = (roll.get("fmax_mhz"), term.get("fmax_mhz"))
         fmax = None if None in fmaxes else min(fmaxes)
-        cycles = n * stage_size * roll["ii"] + stage_size * roll["latency_cycles"] + term["latency_cycles"]
+        cycles = ArrayTiming(1, horizon, stage_size, roll["ii"], roll["latency_cycles"],
+                             term["latency_cycles"]).batch_cycles(n)
         out.append({"budget": json.loads(budget), "core_latency": lat, "counts_from": source, "ii": roll["ii"],
                     **total, "lut4_pct": round(100 * total["lut4"] / device.lut4, 1),
                     "fits": all(total[k] <= getattr(device, k) for k in total), "fmax_mhz": fmax,
@@ -170,7 +173,7 @@ def main(argv=None):
     args.out.parent.mkdir(parents=True, exist_ok=True)
     if args.predict:
         rows = [json.loads(line) for line in args.out.read_text().splitlines() if line.strip()]
-        for row in predict(rows, args.device, stage_size=args.stage_size):
+        for row in predict(rows, args.device, horizon=args.horizon, stage_size=args.stage_size):
             print(json.dumps(row))
         return 0
     jobs = [lambda: array_glue(args.model, args.horizon, args.stage_size, args.max_rollouts, args.device)] if args.glue \

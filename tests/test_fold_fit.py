@@ -31,7 +31,9 @@ def test_predict_adds_the_parts_and_times_n200():
     a, b = bench.predict(rows, "ecp5-85")
     assert a["lut4"] == 13000 and a["mult18"] == 8 and a["dp16kd"] == 50 and a["fits"]
     assert a["fmax_mhz"] == 100.0                                     # the slower of the two datapaths
-    assert a["cycles_n200"] == 200 * 25 * 81 + 25 * 494 + 288
+    # P = 1, H = S = 25: loop L = 81 * ceil(495 / 81) = 567 cycles holds 7 rollouts; 200 = 28 groups of 7 + 4
+    L = 567
+    assert a["cycles_n200"] == 1 + 80 + (28 * 25 * L + 3 * 81) + 25 * L + 1 + 288
     assert a["iteration_ms_n200"] == pytest.approx(a["cycles_n200"] / 100e3, abs=1e-3)
     assert b["lut4"] == 101000 and not b["fits"]                      # 83,640 LUT4 on the LFE5U-85F
 
