@@ -26,12 +26,18 @@ from hw.synth.hierarchy import units_from_hierarchy    # noqa: E402
 from sim.datapath import hierarchical_datapath         # noqa: E402
 
 
-def synth_stage(model_name, stage, budget, jobs):
-    """:func:`hw.synth.synthesize` result of one stage datapath (``budget`` None: spatial)."""
+def synth_stage(model_name, stage, budget, jobs, latencies=None):
+    """:func:`hw.synth.synthesize` result of one stage datapath (``budget`` None: spatial).
+
+    ``latencies``: core latency per op (default: the ``hw.fp`` defaults); the name then ends ``_lat``
+    and the latencies of add and mul (``_lat10_11`` at the maximum).
+    """
     graph = trace_stages(get_model(model_name))[0 if stage == "rollout" else 1]
     tag = "spatial" if budget is None else "fold_" + "_".join(str(budget[k]) for k in ("addsub", "mul", "cmp"))
+    if latencies:
+        tag += f"_lat{latencies['add']}_{latencies['mul']}"
     name = f"{model_name}_{stage}_{tag}"
-    datapath, library = hierarchical_datapath(graph, name, budget=budget)
+    datapath, library = hierarchical_datapath(graph, name, latencies=latencies, budget=budget)
     files = library.write(REPO_ROOT / "build" / "verilog" / "fold_synth" / name)
     result = synthesize(units_from_hierarchy(files, name), mode="per-module", jobs=jobs)
     extra = {} if budget is None else {k: getattr(datapath, k) for k in

@@ -53,7 +53,7 @@ def test_compose_counts_pipelines_stages_and_steps():
     bench = _bench("area_throughput")
     rest = {"luts": 1000, "dsps": 0}
     row = bench.compose((2, 5, 5), rest, {"luts": 300, "dsps": 5, "ii": 11, "budget": "8,8,1"}, {"luts": 100, "dsps": 3})
-    assert row["luts"] == 1000 + 2 * 5 * 300 + 2 * 100 and row["dsps"] == 2 * 5 * 5 + 2 * 3
-    assert row["steps_per_cycle"] == pytest.approx(10 / 11)
-    spatial = bench.compose((1, 25, 1), rest, {"luts": 300, "dsps": 5, "budget": None}, {"luts": 100, "dsps": 3})
-    assert spatial["steps_per_cycle"] == 25 and spatial["ii"] == 1
+    assert row["datapath_luts"] == 2 * 5 * 300 + 2 * 100 and row["array_luts"] == 1000 + row["datapath_luts"]
+    assert row["dsps"] == 2 * 5 * 5 + 2 * 3 and row["steps_per_cycle"] == pytest.approx(10 / 11)
+    spatial = bench.compose((1, 25, 1), None, {"luts": 300, "dsps": 5, "budget": None}, {"luts": 100, "dsps": 3})
+    assert spatial["steps_per_cycle"] == 25 and spatial["ii"] == 1 and spatial["array_luts"] is None
