@@ -24,7 +24,7 @@ with a rollout and a terminal row (placed, or ``--yosys-only`` estimates, kept a
 terminal against the device, and the MPPI iteration time of N = 200 rollouts from the array's static
 schedule (:meth:`hw.rollout.timing.ArrayTiming.batch_cycles`, P = 1: about ``N * S * II``, a folded
 stage taking one rollout every ``S * II`` cycles) at the lower of the two datapaths' measured fmax.
-The terminal row is folded at its own bound II; the array folds it at the rollout's II (same units).
+A terminal datapath is folded at the rollout's II, as the array folds it (:func:`hw.rollout.assemble.array_timing`).
 """
 
 import argparse
@@ -38,6 +38,7 @@ REPO_ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO_ROOT))
 
 from hw.dataflow import parse_budget                        # noqa: E402
+from hw.dataflow.modulo import ii_bound                     # noqa: E402
 from hw.fp import MAX_LATENCY, OPS                          # noqa: E402
 from hw.kernel import get_model, trace_stages               # noqa: E402
 from hw.rollout.timing import ArrayTiming                   # noqa: E402
@@ -74,10 +75,14 @@ def implement_stage(model_name, stage, budget, latency, device, seeds, timeout_s
     core module times its instances; step (1) of :func:`implement_design`), no placement: counts
     before packing, no fmax (``counts_from`` = ``"yosys per-module"``).
     """
-    graph = trace_stages(get_model(model_name))[0 if stage == "rollout" else 1]
+    graphs = trace_stages(get_model(model_name))
+    graph = graphs[0 if stage == "rollout" else 1]
     latencies = {op: MAX_LATENCY[op] for op in OPS} if latency == "max" else None
-    name = f"{model_name}_{stage}_{budget_tag(budget)}_lat{latency}"
-    datapath, library = hierarchical_datapath(graph, name, latencies=latencies, budget=budget)
+    ii = None
+    if stage == "terminal" and budget is not None:   # as the array folds it: at the rollout stage's II
+        ii = max(ii_bound(g, budget) for g in graphs[:2])
+    name = f"{model_name}_{stage}_{budget_tag(budget)}_lat{latency}" + (f"_ii{ii}" if ii else "")
+    datapath, library = hierarchical_datapath(graph, name, latencies=latencies, budget=budget, ii=ii)
     files = library.write(IMPLEMENT_DIR / "verilog" / "folded" / name)
     wall = time.monotonic()
     if yosys_only:

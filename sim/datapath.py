@@ -11,17 +11,18 @@ from .stream import stream_vectors
 __all__ = ["hierarchical_datapath", "build_datapath", "run_datapath"]
 
 
-def hierarchical_datapath(graph, name, latencies=None, budget=None):
+def hierarchical_datapath(graph, name, latencies=None, budget=None, ii=None):
     """Compile ``graph`` with every core a black box of a once-emitted module; returns (datapath, library).
 
-    ``budget``: ``None`` for the spatial datapath, else a folding budget (unit kind -> units).
+    ``budget``: ``None`` for the spatial datapath, else a folding budget (unit kind -> units);
+    ``ii``: the folded datapath's initiation interval (default its resource bound).
     """
     library = ModuleLibrary()
     factory = lambda op, latency: library.instance(core_name(op, latency), lambda: make_core(op, latency))
     if budget is None:
         datapath = Datapath(graph, latencies, core_factory=factory)
     else:
-        datapath = FoldedDatapath(graph, budget, latencies, core_factory=factory)
+        datapath = FoldedDatapath(graph, budget, latencies, core_factory=factory, ii=ii)
     library.emit_top(datapath, name)
     return datapath, library
 
