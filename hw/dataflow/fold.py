@@ -15,6 +15,12 @@ Hardware, per the schedule:
   for ``sub``: IEEE ``a - b`` is ``a + (-b)``, NaNs canonical either way; a ``cmp`` unit holds one
   core per comparison the graph uses, its result picked by phase). Each operand port has a
   multiplexer over the values the unit reads, its select a constant table indexed by the phase.
+  A unit of latency ``L >= 1`` registers its operands after the multiplexers and holds a core of
+  latency ``L - 1``: the unit's latency (so the schedule) is unchanged, and the multiplexer is
+  timed to its own register instead of in series with the core's first section (on ECP5, the
+  quadrotor rollout at (1, 1, 1) and the cores' maximum latencies: 58 MHz with the multiplexer
+  feeding the core directly). A register on the selects instead bought nothing there (54 MHz, and
+  3,000 more LUT4, as Yosys no longer merges the phase decoder into the multiplexers).
 - Storage for live values: every value (unit result, input word, logic result) that is read after
   the cycle it appears is captured in a chain of registers enabled once per ``ii`` cycles, on its
   own phase; entry ``j`` holds the value of the set that produced it ``j + 1`` strides ago, so a
@@ -204,6 +210,17 @@ class FoldedDatapath(wiring.Component):
                 m.d.sync += [dst.eq(src) for dst, src in zip(regs, [live[i]] + regs[:-1])]
             chains[i] = regs
 
+        def registered(name, value):
+            reg = Signal(32, name=name, reset_less=True)
+            m.d.sync += reg.eq(value)
+            return reg
+
+        def operands(core, lat, name, a, b):
+            """Drive ``core``'s operands: through a register when the unit's latency ``lat`` >= 1."""
+            if lat > 0:
+                a, b = registered(f"{name}_a_r", a), registered(f"{name}_b_r", b)
+            m.d.comb += [core.a.eq(a), core.b.eq(b), core.i_valid.eq(1)]
+
         used = set(unit for unit in s.unit if unit is not None)
         units = {}
         for (kind, u, k), (srcs, rows) in self._ports.items():
@@ -218,21 +235,24 @@ class FoldedDatapath(wiring.Component):
         for (kind, u), (a, b) in units.items():
             if (kind, u) not in used:
                 continue                      # a unit the schedule never uses is not built
+            lat = s.unit_latency[kind]
             if kind == "addsub":
                 flip = table(f"addsub{u}_sub", 1, self._phase_rows(kind, u, lambda op: op == "sub"))
-                core = self._core_factory("add", s.unit_latency[kind])
+                core = self._core_factory("add", lat - (lat > 0))
                 m.submodules[f"addsub{u}"] = core
-                m.d.comb += [core.a.eq(a), core.b.eq(Cat(b[:31], b[31] ^ flip)), core.i_valid.eq(1)]
+                operands(core, lat, f"addsub{u}", a, Cat(b[:31], b[31] ^ flip))
                 results[kind, u] = core.z
             elif kind == "mul":
-                core = self._core_factory("mul", s.unit_latency[kind])
+                core = self._core_factory("mul", lat - (lat > 0))
                 m.submodules[f"mul{u}"] = core
-                m.d.comb += [core.a.eq(a), core.b.eq(b), core.i_valid.eq(1)]
+                operands(core, lat, f"mul{u}", a, b)
                 results[kind, u] = core.z
             else:
                 outs = []
+                if lat > 0:                   # one operand register for all the unit's comparisons
+                    a, b = registered(f"cmp{u}_a_r", a), registered(f"cmp{u}_b_r", b)
                 for op in cmp_ops:
-                    core = self._core_factory(op, s.unit_latency[kind])
+                    core = self._core_factory(op, lat - (lat > 0))
                     m.submodules[f"cmp{u}_{op}"] = core
                     m.d.comb += [core.a.eq(a), core.b.eq(b), core.i_valid.eq(1)]
                     outs.append(core.z)
