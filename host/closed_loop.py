@@ -79,6 +79,8 @@ class Flight:
     fine_t_s, fine_positions : (M+1,), (M+1, 3) position after every plant sub-step (collision check).
     initial_command : (4,) the hover input applied before the first command and taken as u_{-1}.
     vehicle : the vehicle flown (the engine's ``cfg.vehicle``): model, controller and plant.
+    reference_offsets_m : (K, 3) the integral action's offset of the reference position at t_k
+        (zeros without it; see :mod:`host.mppi.integral`).
     """
 
     t_s: np.ndarray
@@ -94,6 +96,7 @@ class Flight:
     batches_without_finite_cost: int
     wall_time_s: float
     vehicle: QuadrotorParams = DEFAULT_VEHICLE
+    reference_offsets_m: np.ndarray = None
 
 
 def engine_vehicle(engine, vehicle=None):
@@ -124,7 +127,9 @@ def fly(scenario, engine, vehicle=None, progress=True, label=None):
     The vehicle is the engine's (:func:`engine_vehicle`); ``vehicle``, if given, must be that same one.
     """
     vehicle = engine_vehicle(engine, vehicle)
-    controller = MPPIController(engine, scenario.cost_params(vehicle), scenario.mppi_config(), vehicle)
+    base_params = scenario.cost_params(vehicle)
+    controller = MPPIController(engine, base_params, scenario.mppi_config(), vehicle)
+    integrator = scenario.reference_integrator()
     plant = Plant(vehicle, scenario.plant_config())
     period = plant.substeps(scenario["timing.control_period_s"])
     latency = round(scenario["timing.compute_latency_s"] / scenario["plant.substep_s"])
@@ -134,12 +139,16 @@ def fly(scenario, engine, vehicle=None, progress=True, label=None):
     active = controller.u_current.copy()
     initial_command = active.copy()
     pending = []                                     # (activation sub-step, command), in order
-    states, commands, j_stats, nonfinite, ess = [x], [], [], [], []
+    states, commands, j_stats, nonfinite, ess, offsets = [x], [], [], [], [], []
     fine = [list(x[0:3])]
     start = time.perf_counter()
     bar = tqdm(total=steps, desc=label or scenario.name, unit="step", disable=not progress, leave=False)
     for k in range(steps):
-        info = controller.step(plant.measure(x).astype(np.float32))   # the state as measured
+        measured = plant.measure(x)                                    # the state as measured
+        if integrator.gain > 0:
+            controller.cost_params = base_params.with_target(integrator.update(measured[0:3]))
+        offsets.append(integrator.offset.copy())
+        info = controller.step(measured.astype(np.float32))
         commands.append(info.command)
         j_stats.append((info.j_min, info.j_max, info.j_mean))
         nonfinite.append(info.nonfinite)
@@ -164,7 +173,7 @@ def fly(scenario, engine, vehicle=None, progress=True, label=None):
                   fine_t_s=np.arange(len(fine)) * sub_s, fine_positions=np.array(fine),
                   initial_command=initial_command,
                   batches_without_finite_cost=controller.batches_without_finite_cost, wall_time_s=wall,
-                  vehicle=vehicle)
+                  vehicle=vehicle, reference_offsets_m=np.array(offsets).reshape(steps, 3))
 
 
 def box_clearance(positions, lo, hi, radius_m):
@@ -226,5 +235,7 @@ def flight_metrics(scenario, flight, engine_name, vehicle=None):
         "nonfinite_costs": int(flight.nonfinite.sum()),
         "batches_without_finite_cost": int(flight.batches_without_finite_cost),
         "mean_effective_samples": _mean_or_none(flight.effective_samples),
+        "final_reference_offset_m": None if flight.reference_offsets_m is None
+        else [float(v) for v in flight.reference_offsets_m[-1]],
         "wall_time_s": float(flight.wall_time_s),
     }

@@ -20,7 +20,7 @@ from pathlib import Path
 from hw.config import ArrayConfig
 from hw.kernel.quadrotor import QuadrotorParams
 
-from .mppi import CostParams, MPPIConfig, SAMPLING_MODES, WEIGHTINGS
+from .mppi import CostParams, MPPIConfig, ReferenceIntegrator, SAMPLING_MODES, WEIGHTINGS
 from .plant import PlantConfig
 
 __all__ = ["FIELDS", "Scenario", "load_scenario", "parse_overrides", "scenario_path", "SCENARIO_DIR"]
@@ -43,6 +43,7 @@ FIELDS = {
     "seed": ("int", 0, "nonneg", "seed of the MPPI sampler"),
     "sigma": ("floats4", (1.0, 0.02, 0.02, 0.005), "pos", "sampling std (thrust N, torques N m)"),
     "sampling": ("str", "standard", SAMPLING_MODES, "nominal of the samples (see host.mppi.sampling)"),
+    "sampling_correlation": ("float", 0.0, "nonneg", "AR(1) correlation of the sampling noise along the horizon, < 1 (0: white)"),
     "weighting": ("str", "normalized", WEIGHTINGS, "rollout weights (see host.mppi.weights)"),
     "h": ("float", 20.0, "pos", "sharpness of the normalized weights"),
     "lambda": ("float", 1.0, "pos", "temperature of the lambda weights (cost units)"),
@@ -56,6 +57,10 @@ FIELDS = {
     "obstacle.hi": ("floats3", None, None, "obstacle box upper corner (m)"),
     "obstacle.penalty": ("float", 30.0, "nonneg", "cost per rollout step inside the inflated box"),
     "obstacle.margin_m": ("float", 0.0, "nonneg", "extra inflation of the cost box beyond the radius (m)"),
+    "integral.gain": ("float", 0.0, "nonneg", "integral action: gain (1/s) of the reference offset (0: off; host.mppi.integral)"),
+    "integral.radius_m": ("float", 0.1, "pos", "integral action only within this distance of the target (m)"),
+    "integral.limit_m": ("float", 0.2, "nonneg", "largest reference offset per axis (m)"),
+    "guide.clearance_m": ("float", 0.0, "nonneg", "detour waypoints this far outside the obstacle's cost box (m; 0: off; host.mppi.guide)"),
     "array.pipelines": ("int", 2, "pos", "P of the RTL array (RTL engines)"),
     "array.stage_size": ("int", 5, "pos", "S of the RTL array; must divide horizon"),
     "timing.control_period_s": ("float", 0.02, "pos", "time between MPPI updates (s)"),
@@ -190,7 +195,14 @@ class Scenario:
     def mppi_config(self):
         return MPPIConfig(rollouts=self["rollouts"], horizon=self["horizon"], sigma=self["sigma"],
                           sampling=self["sampling"], weighting=self["weighting"], h=self["h"],
-                          lam=self["lambda"], seed=self["seed"])
+                          lam=self["lambda"], seed=self["seed"],
+                          correlation=self["sampling_correlation"])
+
+    def reference_integrator(self):
+        """:class:`ReferenceIntegrator` of the ``integral.*`` fields (gain 0: the reference stays the target)."""
+        return ReferenceIntegrator(self["target"], gain=self["integral.gain"],
+                                   period_s=self["timing.control_period_s"], radius_m=self["integral.radius_m"],
+                                   limit_m=self["integral.limit_m"])
 
     def array_config(self, model="quadrotor"):
         """The RTL array this scenario needs: H = horizon, NMAX = rollouts, P and S from ``array.*``."""
@@ -234,7 +246,9 @@ def _build(raw, overrides, default_name):
 
 
 def _check_together(v):
-    """Checks across fields."""
+    """Checks across fields (and the bounds a kind alone cannot say)."""
+    if not v["sampling_correlation"] < 1.0:
+        raise ValueError(f"scenario field 'sampling_correlation' must be below 1, not {v['sampling_correlation']!r}")
     if (v["obstacle.lo"] is None) != (v["obstacle.hi"] is None):
         raise ValueError("scenario fields 'obstacle.lo' and 'obstacle.hi' must be given together")
     if v["obstacle.lo"] is not None:

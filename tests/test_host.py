@@ -10,8 +10,8 @@ import pytest
 from host.cli import main
 from host.closed_loop import box_clearance, flight_metrics, fly, settle_time
 from host.engines import GoldenEngine
-from host.mppi import (CostParams, MPPIConfig, MPPIController, nominal_sequence, rollout_weights, sample_inputs,
-                       weighted_sequence)
+from host.mppi import (CostParams, MPPIConfig, MPPIController, ReferenceIntegrator, nominal_sequence,
+                       rollout_weights, sample_inputs, weighted_sequence)
 from host.plant import Plant, PlantConfig, hover_state, rigid_body_derivative
 from host.scenario import load_scenario, parse_overrides
 from hw.config import ArrayConfig
@@ -96,6 +96,22 @@ def test_sampling_shapes_clipping_and_reproducibility():
         sample_inputs(np.random.default_rng(0), nominal, (1.0, 0.0, 1.0, 1.0), 4, VEHICLE.u_min, VEHICLE.u_max)
 
 
+def test_correlated_sampling_keeps_sigma_and_correlates_neighbours():
+    nominal, sigma = np.tile(HOVER, (25, 1)), (1.0, 0.02, 0.02, 0.005)
+    args = (nominal, sigma, 4000, VEHICLE.u_min, VEHICLE.u_max)
+    white = sample_inputs(np.random.default_rng(3), *args)
+    assert sample_inputs(np.random.default_rng(3), *args, correlation=0.0).tobytes() == white.tobytes()
+    eps = (sample_inputs(np.random.default_rng(3), *args, correlation=0.8).astype(np.float64) - nominal) / sigma
+    assert np.array_equal(eps[:, 0], (white[:, 0].astype(np.float64) - nominal[0]) / sigma)   # e_0 = n_0
+    assert np.allclose(eps[:, :, 1:].std(axis=0), 1.0, atol=0.06)               # every step keeps sigma
+    lag1 = np.mean(eps[:, 1:, 1:] * eps[:, :-1, 1:])
+    assert lag1 == pytest.approx(0.8, abs=0.03)
+    with pytest.raises(ValueError, match="correlation"):
+        sample_inputs(np.random.default_rng(0), *args, correlation=1.0)
+    with pytest.raises(ValueError, match="sampling_correlation"):
+        load_scenario("reach", {"sampling_correlation": 1.0})
+
+
 def test_sampling_modes():
     u_star = np.arange(12.0).reshape(3, 4)
     v = np.array([6.0, 0.1, 0.2, 0.3])
@@ -128,6 +144,45 @@ def test_weights_equal_costs_nonfinite_and_lambda():
     assert np.allclose(weighted_sequence([1.0, 3.0], u), 0.25 * u[0] + 0.75 * u[1])
     with pytest.raises(ValueError, match="h > 0"):
         rollout_weights(j, "normalized", h=0.0)
+
+
+def test_median_weights_ignore_the_outliers():
+    """One rollout through the box (cost 1000) must not flatten the weights of the others."""
+    j = np.array([1.0, 2.0, 3.0, 4.0, 1000.0], dtype=np.float32)
+    w = rollout_weights(j, "median", h=2.0)
+    assert w[0] == 1.0 and w[2] == pytest.approx(math.exp(-2.0)) and w[1] == pytest.approx(math.exp(-1.0))
+    assert rollout_weights(j, "normalized", h=2.0)[3] > 0.98                   # what normalized does
+    assert rollout_weights(np.array([1.0, 1.0, 1.0, 5.0], np.float32), "median", h=2.0).tolist() == [1, 1, 1, 0]
+    with pytest.raises(ValueError, match="h > 0"):
+        rollout_weights(j, "median", h=0.0)
+
+
+def test_reference_integrator_integrates_near_the_target_only():
+    integ = ReferenceIntegrator((0.5, 0.5, 0.5), gain=2.0, period_s=0.02, radius_m=0.1, limit_m=0.05)
+    assert np.array_equal(integ.update((0.5, 0.5, 0.3)), (0.5, 0.5, 0.5))      # 0.2 m away: no integration
+    ref = integ.update((0.45, 0.5, 0.5))                                       # 5 cm short in x
+    assert ref.tolist() == [0.5 + 2.0 * 0.02 * 0.05, 0.5, 0.5]
+    for _ in range(1000):
+        ref = integ.update((0.45, 0.5, 0.52))
+    assert ref.tolist() == [0.55, 0.5, 0.45]                                   # clipped to the limit
+    assert np.array_equal(ReferenceIntegrator((0, 0, 0)).update((0.01, 0, 0)), (0, 0, 0))   # gain 0: off
+    with pytest.raises(ValueError, match="gain"):
+        ReferenceIntegrator((0, 0, 0), gain=-1.0)
+
+
+def test_integral_action_removes_the_mismatch_offset():
+    """Mass +10 %, 0.3 N wind: without integral action the vehicle holds a steady offset."""
+    mismatch = {"duration_s": 3.0, "rollouts": 64, "initial_position": [0.5, 0.5, 0.5], "seed": 1,
+                "plant.mass_scale": 1.1, "plant.force_n": [0.3, 0.0, 0.0]}
+    errors = {}
+    for gain in (0.0, 1.5):
+        scenario = load_scenario("reach", {**mismatch, "integral.gain": gain})
+        with GoldenEngine(scenario.array_config()) as engine:
+            flight = fly(scenario, engine, progress=False)
+        errors[gain] = flight_metrics(scenario, flight, "golden")["final_error_m"]
+        assert flight.reference_offsets_m.shape == (150, 3)
+    assert errors[0.0] > 0.05 and errors[1.5] < 0.02
+    assert flight.reference_offsets_m[-1, 0] < -0.02                            # leans into the wind
 
 
 class _FixedEngine:

@@ -2,8 +2,9 @@
 
 from .controller import MPPIConfig, MPPIController, StepInfo
 from .cost_params import CostParams, NO_BOX
+from .integral import ReferenceIntegrator
 from .sampling import SAMPLING_MODES, nominal_sequence, sample_inputs
 from .weights import WEIGHTINGS, rollout_weights, weighted_sequence
 
-__all__ = ["CostParams", "NO_BOX", "MPPIConfig", "MPPIController", "StepInfo", "SAMPLING_MODES",
+__all__ = ["CostParams", "NO_BOX", "MPPIConfig", "MPPIController", "StepInfo", "ReferenceIntegrator", "SAMPLING_MODES",
            "nominal_sequence", "sample_inputs", "WEIGHTINGS", "rollout_weights", "weighted_sequence"]

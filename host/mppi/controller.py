@@ -29,9 +29,11 @@ class MPPIConfig:
     horizon : H, steps per sequence (>= 1); the engine's model step is its dt.
     sigma : per-channel standard deviation (thrust N, torques N m), all > 0.
     sampling : ``"paper"`` or ``"standard"`` (see :mod:`host.mppi.sampling`).
-    weighting : ``"normalized"`` (uses ``h``) or ``"lambda"`` (uses ``lam``), see :mod:`host.mppi.weights`.
+    weighting : ``"normalized"`` or ``"median"`` (use ``h``) or ``"lambda"`` (uses ``lam``), see :mod:`host.mppi.weights`.
     h : the paper's sharpness, > 0.   lam : the classic temperature lambda, > 0.
     seed : seed of the sampler's :class:`numpy.random.Generator`.
+    correlation : AR(1) correlation of the sampling noise along the horizon, in [0, 1) (0: white;
+        see :mod:`host.mppi.sampling`).
     """
 
     rollouts: int = 200
@@ -42,6 +44,7 @@ class MPPIConfig:
     h: float = 20.0
     lam: float = 1.0
     seed: int = 0
+    correlation: float = 0.0
 
     def __post_init__(self):
         for name in ("rollouts", "horizon"):
@@ -58,6 +61,8 @@ class MPPIConfig:
             raise ValueError(f"MPPIConfig h must be > 0, not {self.h!r}")
         if not self.lam > 0:
             raise ValueError(f"MPPIConfig lam must be > 0, not {self.lam!r}")
+        if not 0.0 <= self.correlation < 1.0:
+            raise ValueError(f"MPPIConfig correlation must be in [0, 1), not {self.correlation!r}")
 
 
 @dataclass(frozen=True)
@@ -108,7 +113,8 @@ class MPPIController:
         """The next batch u_seq[N, H, 4] float32 (draws from the generator)."""
         cfg = self.config
         nominal = nominal_sequence(cfg.sampling, self.u_current, self.u_star)
-        return sample_inputs(self.rng, nominal, cfg.sigma, cfg.rollouts, self.u_min, self.u_max)
+        return sample_inputs(self.rng, nominal, cfg.sigma, cfg.rollouts, self.u_min, self.u_max,
+                             correlation=cfg.correlation)
 
     def update(self, u_seq, costs):
         """Fold one batch's costs into the controller state; returns :class:`StepInfo`."""

@@ -9,6 +9,13 @@ Two nominals (``SAMPLING_MODES``):
     The usual MPPI warm start: the previous optimal sequence u*[H, 4] shifted one step earlier, its
     last step repeated, so the plan made at the last control step is refined rather than rebuilt.
 
+Smoother sampling (``correlation`` a, 0 <= a < 1): the noise of each sequence is an AR(1) process
+along the horizon, e_0 = n_0, e_t = a e_{t-1} + sqrt(1 - a^2) n_t, n_t white N(0, 1): every step
+keeps the standard deviation sigma, but neighbouring steps are correlated (a) so a sequence's torque
+noise no longer averages out over the horizon: its attitude, hence its lateral excursion, wanders
+about sqrt((1 + a) / (1 - a)) times further (a = 0.8: 3x), which lets a 0.5 s horizon see round a
+wall. With a = 0 (the default) the draws are the white ones, bit for bit.
+
 The noise is drawn in float64 from the caller's seeded :class:`numpy.random.Generator`, added to the
 nominal, clipped to [u_min, u_max] and only then cast to float32: the engine never sees an input the
 actuators could not apply, and the averaged command (a convex combination of feasible inputs) is
@@ -39,7 +46,7 @@ def nominal_sequence(mode, u_current, u_star_prev):
     raise ValueError(f"sampling mode {mode!r} unknown; expected one of {', '.join(SAMPLING_MODES)}")
 
 
-def sample_inputs(rng, nominal, sigma, n_rollouts, u_min, u_max):
+def sample_inputs(rng, nominal, sigma, n_rollouts, u_min, u_max, correlation=0.0):
     """N clipped perturbations of ``nominal``: float32 u_seq[N, H, nu].
 
     Parameters
@@ -49,6 +56,7 @@ def sample_inputs(rng, nominal, sigma, n_rollouts, u_min, u_max):
     sigma : (nu,) per-channel standard deviation (same units as the inputs), all > 0.
     n_rollouts : N >= 1.
     u_min, u_max : (nu,) actuator limits.
+    correlation : a in [0, 1), the AR(1) correlation of the noise between neighbouring steps.
     """
     nominal = np.asarray(nominal, dtype=np.float64)
     sigma = np.asarray(sigma, dtype=np.float64)
@@ -58,6 +66,12 @@ def sample_inputs(rng, nominal, sigma, n_rollouts, u_min, u_max):
         raise ValueError(f"sigma must be > 0 on every channel, not {sigma.tolist()}")
     if n_rollouts < 1:
         raise ValueError(f"rollouts must be >= 1, not {n_rollouts}")
+    if not 0.0 <= correlation < 1.0:
+        raise ValueError(f"sampling correlation must be in [0, 1), not {correlation!r}")
     noise = rng.standard_normal((n_rollouts,) + nominal.shape)
+    if correlation > 0:
+        scale = np.sqrt(1.0 - correlation * correlation)
+        for t in range(1, nominal.shape[0]):
+            noise[:, t] = correlation * noise[:, t - 1] + scale * noise[:, t]
     u_seq = np.clip(nominal + sigma * noise, np.asarray(u_min, dtype=np.float64), np.asarray(u_max, dtype=np.float64))
     return u_seq.astype(np.float32)

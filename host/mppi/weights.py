@@ -8,6 +8,14 @@ Two weightings (``WEIGHTINGS``), both computed in float64 from the float32 costs
     J_bot = min J; since J_bot - J_top < 0 that is exp(+h (J_i - J_max) / |J_max - J_min|), which
     gives the WORST rollout the largest weight (1) and the best exp(-h): MPPI would then steer toward
     high cost. We swap the roles of min and max. When J_max == J_min every weight is 1.
+``median`` (normalized by a robust spread)
+    w_i = exp(-h (J_i - J_min) / (J_med - J_min)), J_med the median of the finite costs: as
+    ``normalized``, but a few rollouts with very high cost (those through the obstacle box, which
+    pay its flat penalty at every step inside) no longer set the scale. With ``normalized`` they make
+    J_max - J_min large, every rollout that misses the box gets a weight close to 1 and the average
+    is nearly the plain mean of the samples (the controller loses its authority exactly next to the
+    obstacle); here the median rollout gets exp(-h) whatever the outliers. When J_med == J_min
+    (half the batch or more ties with the best) every rollout at J_min gets weight 1, the others 0.
 ``lambda`` (classic MPPI)
     w_i = exp(-(J_i - J_min) / lambda), lambda > 0 (the temperature, in cost units).
 
@@ -19,7 +27,7 @@ import numpy as np
 
 __all__ = ["WEIGHTINGS", "rollout_weights", "weighted_sequence"]
 
-WEIGHTINGS = ("normalized", "lambda")
+WEIGHTINGS = ("normalized", "median", "lambda")
 
 
 def rollout_weights(costs, weighting="normalized", h=None, lam=None):
@@ -28,7 +36,7 @@ def rollout_weights(costs, weighting="normalized", h=None, lam=None):
     Parameters
     ----------
     costs : (N,) rollout costs J (float32 from the engine).
-    weighting : ``"normalized"`` (needs ``h``) or ``"lambda"`` (needs ``lam``).
+    weighting : ``"normalized"`` or ``"median"`` (need ``h``), or ``"lambda"`` (needs ``lam``).
     h : the paper's sharpness h > 0.   lam : the temperature lambda > 0.
     """
     j = np.asarray(costs, dtype=np.float64)
@@ -37,11 +45,15 @@ def rollout_weights(costs, weighting="normalized", h=None, lam=None):
         return None
     j_min = j[finite].min()
     w = np.zeros_like(j)
-    if weighting == "normalized":
+    if weighting in ("normalized", "median"):
         if h is None or not h > 0:
-            raise ValueError(f"weighting 'normalized' needs h > 0, not {h!r}")
-        span = j[finite].max() - j_min
-        w[finite] = 1.0 if span == 0 else np.exp(-h * (j[finite] - j_min) / span)
+            raise ValueError(f"weighting {weighting!r} needs h > 0, not {h!r}")
+        top = j[finite].max() if weighting == "normalized" else np.median(j[finite])
+        span = top - j_min
+        if span == 0:
+            w[finite] = 1.0 if weighting == "normalized" else (j[finite] == j_min).astype(np.float64)
+        else:
+            w[finite] = np.exp(-h * (j[finite] - j_min) / span)
     elif weighting == "lambda":
         if lam is None or not lam > 0:
             raise ValueError(f"weighting 'lambda' needs lambda > 0, not {lam!r}")
