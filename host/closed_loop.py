@@ -7,6 +7,11 @@ at t_{k+1} + L (zero-order hold). L is a whole number of plant sub-steps and may
 several commands are in flight). Until the first command arrives the vehicle gets the hover input.
 With L = 0 (the default) the command computed at step k is applied over [t_k, t_{k+1}).
 
+Reference: each control step the cost parameters' reference position is the target, or, with
+``guide.clearance_m`` > 0 and an obstacle, a detour waypoint while the straight way is blocked
+(:mod:`host.mppi.guide`), plus the integral action's offset (``integral.gain`` > 0,
+:mod:`host.mppi.integral`); both come from the measured position, so they change no kernel.
+
 Engines are chosen by name (:data:`ENGINES`): ``golden`` is :class:`host.engines.GoldenEngine`;
 ``verilator`` and ``icarus`` are :class:`sim.engines.RTLEngine` on that simulator, imported only
 when asked for.
@@ -27,7 +32,7 @@ from tqdm import tqdm
 from hw.config import DEFAULT_VEHICLE, ArrayConfig
 from hw.kernel.quadrotor import QuadrotorParams
 
-from .mppi import MPPIController
+from .mppi import MPPIController, detour_reference
 from .plant import Plant, hover_state
 
 __all__ = ["ENGINES", "engine_class", "check_engine_name", "open_engine", "Flight", "engine_vehicle", "fly",
@@ -81,6 +86,8 @@ class Flight:
     vehicle : the vehicle flown (the engine's ``cfg.vehicle``): model, controller and plant.
     reference_offsets_m : (K, 3) the integral action's offset of the reference position at t_k
         (zeros without it; see :mod:`host.mppi.integral`).
+    references_m : (K, 3) the reference position written into the cost parameters at t_k: the target,
+        or a detour waypoint of the guide (:mod:`host.mppi.guide`), plus the integral offset.
     """
 
     t_s: np.ndarray
@@ -97,6 +104,7 @@ class Flight:
     wall_time_s: float
     vehicle: QuadrotorParams = DEFAULT_VEHICLE
     reference_offsets_m: np.ndarray = None
+    references_m: np.ndarray = None
 
 
 def engine_vehicle(engine, vehicle=None):
@@ -130,6 +138,7 @@ def fly(scenario, engine, vehicle=None, progress=True, label=None):
     base_params = scenario.cost_params(vehicle)
     controller = MPPIController(engine, base_params, scenario.mppi_config(), vehicle)
     integrator = scenario.reference_integrator()
+    guide = scenario.obstacle is not None and scenario["guide.clearance_m"] > 0
     plant = Plant(vehicle, scenario.plant_config())
     period = plant.substeps(scenario["timing.control_period_s"])
     latency = round(scenario["timing.compute_latency_s"] / scenario["plant.substep_s"])
@@ -139,14 +148,19 @@ def fly(scenario, engine, vehicle=None, progress=True, label=None):
     active = controller.u_current.copy()
     initial_command = active.copy()
     pending = []                                     # (activation sub-step, command), in order
-    states, commands, j_stats, nonfinite, ess, offsets = [x], [], [], [], [], []
+    states, commands, j_stats, nonfinite, ess, offsets, references = [x], [], [], [], [], [], []
     fine = [list(x[0:3])]
     start = time.perf_counter()
     bar = tqdm(total=steps, desc=label or scenario.name, unit="step", disable=not progress, leave=False)
     for k in range(steps):
         measured = plant.measure(x)                                    # the state as measured
-        if integrator.gain > 0:
-            controller.cost_params = base_params.with_target(integrator.update(measured[0:3]))
+        reference = integrator.update(measured[0:3])
+        if guide:
+            reference = detour_reference(measured[0:3], scenario["target"], base_params.box_lo, base_params.box_hi,
+                                         scenario["guide.clearance_m"]) + integrator.offset
+        if integrator.gain > 0 or guide:
+            controller.cost_params = base_params.with_target(reference)
+        references.append(reference)
         offsets.append(integrator.offset.copy())
         info = controller.step(measured.astype(np.float32))
         commands.append(info.command)
@@ -173,7 +187,8 @@ def fly(scenario, engine, vehicle=None, progress=True, label=None):
                   fine_t_s=np.arange(len(fine)) * sub_s, fine_positions=np.array(fine),
                   initial_command=initial_command,
                   batches_without_finite_cost=controller.batches_without_finite_cost, wall_time_s=wall,
-                  vehicle=vehicle, reference_offsets_m=np.array(offsets).reshape(steps, 3))
+                  vehicle=vehicle, reference_offsets_m=np.array(offsets).reshape(steps, 3),
+                  references_m=np.array(references).reshape(steps, 3))
 
 
 def box_clearance(positions, lo, hi, radius_m):

@@ -10,8 +10,8 @@ import pytest
 from host.cli import main
 from host.closed_loop import box_clearance, flight_metrics, fly, settle_time
 from host.engines import GoldenEngine
-from host.mppi import (CostParams, MPPIConfig, MPPIController, ReferenceIntegrator, nominal_sequence,
-                       rollout_weights, sample_inputs, weighted_sequence)
+from host.mppi import (CostParams, MPPIConfig, MPPIController, ReferenceIntegrator, detour_reference,
+                       nominal_sequence, rollout_weights, sample_inputs, segment_hits_box, weighted_sequence)
 from host.plant import Plant, PlantConfig, hover_state, rigid_body_derivative
 from host.scenario import load_scenario, parse_overrides
 from hw.config import ArrayConfig
@@ -183,6 +183,32 @@ def test_integral_action_removes_the_mismatch_offset():
         assert flight.reference_offsets_m.shape == (150, 3)
     assert errors[0.0] > 0.05 and errors[1.5] < 0.02
     assert flight.reference_offsets_m[-1, 0] < -0.02                            # leans into the wind
+
+
+def test_segment_box_intersection():
+    lo, hi = (0.0, 0.0, 0.0), (1.0, 1.0, 1.0)
+    assert segment_hits_box((-1, 0.5, 0.5), (2, 0.5, 0.5), lo, hi)              # straight through
+    assert segment_hits_box((-1, 0.5, 0.5), (0, 0.5, 0.5), lo, hi)              # ends on a face
+    assert not segment_hits_box((-1, 0.5, 0.5), (-0.1, 0.5, 0.5), lo, hi)       # stops short
+    assert not segment_hits_box((-1, 1.5, 0.5), (2, 1.5, 0.5), lo, hi)          # passes beside it
+    assert not segment_hits_box((-0.5, 0.6, 0.5), (0.5, 1.6, 0.5), lo, hi)      # misses the corner
+    assert segment_hits_box((-0.5, 0.4, 0.5), (0.5, 1.4, 0.5), lo, hi)          # clips the corner
+
+
+def test_detour_reference_goes_round_the_wall():
+    """The obstacle scenario's cost box: x [0.025, 0.475], y and z [-0.17, 0.67]; target beyond it."""
+    lo, hi, target = (0.025, -0.17, -0.17), (0.475, 0.67, 0.67), (0.5, 0.5, 0.5)
+    assert detour_reference((0.0, 0.3, 0.2), target, lo, hi, 0.1).tolist() == [0.0, 0.77, 0.2]   # sideways first
+    assert detour_reference((0.0, 0.7, 0.2), target, lo, hi, 0.1).tolist() == [0.5, 0.77, 0.5]   # then across
+    assert detour_reference((0.3, 0.75, 0.4), target, lo, hi, 0.1).tolist() == [0.5, 0.77, 0.5]
+    assert detour_reference((0.49, 0.6, 0.5), target, lo, hi, 0.1).tolist() == list(target)      # way clear
+    assert detour_reference((0.0, 0.3, 0.2), (0.0, 0.2, 0.8), lo, hi, 0.1).tolist() == [0.0, 0.2, 0.8]
+    scenario = load_scenario("obstacle", {"duration_s": 0.1, "rollouts": 16, "guide.clearance_m": 0.1,
+                                          "integral.gain": 0.0})
+    with GoldenEngine(scenario.array_config()) as engine:
+        flight = fly(scenario, engine, progress=False)
+    assert np.array_equal(flight.references_m[0], detour_reference((0, 0, 0), target, lo, hi, 0.1))
+    assert not np.array_equal(flight.references_m[0], target)
 
 
 class _FixedEngine:

@@ -2,9 +2,10 @@
 
 from .controller import MPPIConfig, MPPIController, StepInfo
 from .cost_params import CostParams, NO_BOX
+from .guide import detour_reference, segment_hits_box
 from .integral import ReferenceIntegrator
 from .sampling import SAMPLING_MODES, nominal_sequence, sample_inputs
 from .weights import WEIGHTINGS, rollout_weights, weighted_sequence
 
-__all__ = ["CostParams", "NO_BOX", "MPPIConfig", "MPPIController", "StepInfo", "ReferenceIntegrator", "SAMPLING_MODES",
+__all__ = ["CostParams", "NO_BOX", "MPPIConfig", "MPPIController", "StepInfo", "ReferenceIntegrator", "detour_reference", "segment_hits_box", "SAMPLING_MODES",
            "nominal_sequence", "sample_inputs", "WEIGHTINGS", "rollout_weights", "weighted_sequence"]
