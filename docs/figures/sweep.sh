@@ -19,22 +19,26 @@ PARTS=${*:-golden verilator}
 for part in $PARTS; do
   case $part in
   golden)
-    $SWEEP reach obstacle --out $OUT/golden --seeds $SEEDS $GRID
-    $SWEEP reach --randomize target --out $OUT/golden --seeds $SEEDS $GRID
+    # the randomized obstacle and the mismatch column first: they are what an interrupted run should have
     $SWEEP obstacle --randomize obstacle --out $OUT/golden --seeds $SEEDS $GRID
     $SWEEP reach obstacle --out $OUT/golden --seeds $SEEDS $MISMATCH
     $SWEEP reach --randomize target --out $OUT/golden --seeds $SEEDS $MISMATCH
     $SWEEP obstacle --randomize obstacle --out $OUT/golden --seeds $SEEDS $MISMATCH
+    $SWEEP reach obstacle --out $OUT/golden --seeds $SEEDS $GRID
+    $SWEEP reach --randomize target --out $OUT/golden --seeds $SEEDS $GRID
     mkdir -p $FIG
     cp $OUT/golden/summary.md $FIG/sweep_golden.md
     cp $OUT/golden/summary.json $FIG/sweep_golden.json
     cp $OUT/golden/success.png $FIG/sweep_success.png
     ;;
   verilator)
+    # breadth first (seed 1 of every cell, then 2, ...): a Verilator flight takes minutes
     V="--engine verilator --set rollouts=200"
-    $SWEEP reach obstacle --out $OUT/verilator --seeds $VSEEDS $V
-    $SWEEP reach --randomize target --out $OUT/verilator --seeds $VSEEDS $V
-    $SWEEP obstacle --randomize obstacle --out $OUT/verilator --seeds $VSEEDS $V
+    for k in $(seq 1 $VSEEDS); do
+      $SWEEP reach obstacle --out $OUT/verilator --seeds $k $V
+      $SWEEP reach --randomize target --out $OUT/verilator --seeds $k $V
+      $SWEEP obstacle --randomize obstacle --out $OUT/verilator --seeds $k $V
+    done
     mkdir -p $FIG
     cp $OUT/verilator/summary.md $FIG/sweep_verilator.md
     cp $OUT/verilator/summary.json $FIG/sweep_verilator.json
