@@ -32,13 +32,15 @@ class MPPIConfig:
     horizon : H, steps per sequence (>= 1); the engine's model step is its dt.
     sigma : per-channel standard deviation (thrust N, torques N m), all > 0.
     sampling : ``"paper"`` or ``"standard"`` (see :mod:`host.mppi.sampling`).
-    weighting : ``"normalized"`` (uses ``h``) or ``"lambda"`` (uses ``lam``), see :mod:`host.mppi.weights`.
+    weighting : ``"normalized"`` or ``"median"`` (use ``h``) or ``"lambda"`` (uses ``lam``), see :mod:`host.mppi.weights`.
     h : the paper's sharpness, > 0.   lam : the classic temperature lambda, > 0.
     seed : seed of the sampler's :class:`numpy.random.Generator`; with on-chip sampling the
         generator's seed (:class:`SamplingParams`, 0 <= seed < 2^32).
     sampling_source : ``"host"`` (numpy draws U[N, H, 4] and the engine gets it) or ``"onchip"``
         (the engine draws U around the nominal with :class:`SamplingParams`, batch = the control
         step's number; the controller recomputes U with :func:`onchip_inputs` for the average).
+    correlation : AR(1) correlation of the host's sampling noise along the horizon, in [0, 1) (0: white;
+        see :mod:`host.mppi.sampling`); on-chip sampling draws white noise only, so it must be 0 there.
     """
 
     rollouts: int = 200
@@ -50,6 +52,7 @@ class MPPIConfig:
     lam: float = 1.0
     seed: int = 0
     sampling_source: str = "host"
+    correlation: float = 0.0
 
     def __post_init__(self):
         if self.sampling_source not in SAMPLING_SOURCES:
@@ -69,6 +72,11 @@ class MPPIConfig:
             raise ValueError(f"MPPIConfig h must be > 0, not {self.h!r}")
         if not self.lam > 0:
             raise ValueError(f"MPPIConfig lam must be > 0, not {self.lam!r}")
+        if not 0.0 <= self.correlation < 1.0:
+            raise ValueError(f"MPPIConfig correlation must be in [0, 1), not {self.correlation!r}")
+        if self.correlation and self.sampling_source == "onchip":
+            raise ValueError(f"MPPIConfig correlation {self.correlation!r} needs host sampling: the on-chip "
+                             "generator draws white noise only")
 
 
 @dataclass(frozen=True)
@@ -123,7 +131,8 @@ class MPPIController:
         """The next batch u_seq[N, H, 4] float32 (draws from the generator)."""
         cfg = self.config
         nominal = nominal_sequence(cfg.sampling, self.u_current, self.u_star)
-        return sample_inputs(self.rng, nominal, cfg.sigma, cfg.rollouts, self.u_min, self.u_max)
+        return sample_inputs(self.rng, nominal, cfg.sigma, cfg.rollouts, self.u_min, self.u_max,
+                             correlation=cfg.correlation)
 
     def sampling_params(self, batch):
         """:class:`SamplingParams` of batch number ``batch`` (on-chip sampling)."""
