@@ -29,7 +29,6 @@ def run(args):
     from hw.rollout import build_array
     from hw.verilog import write_fp_cores
     cfg = ArrayConfig(pipelines=args.pipelines, horizon=args.horizon, stage_size=args.stage_size,
-    cfg = ArrayConfig(pipelines=args.pipelines, horizon=args.horizon, stage_size=args.stage_size,
                       max_rollouts=args.max_rollouts, model=args.model, fold=args.fold,
                       sampling=args.sampling)                                # checked before any work
     start = time.monotonic()
