@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from host.mppi import SamplingParams, onchip_inputs
-from hw.config import ArrayConfig
+from hw.config import ArrayConfig, Fold
 from hw.kernel import get_model
 from hw.kernel.noise import sample
 from hw.kernel.sampling import sampled_rollout_stage_fn, trace_sampled_stage
@@ -145,13 +145,14 @@ from host.mppi import CostParams                                    # noqa: E402
 from host.scenario import load_scenario, parse_overrides            # noqa: E402
 from sim.engines import RTLEngine                                   # noqa: E402
 
-RTL = pytest.mark.xdist_group("onchip_p2_h6_s3")
-# Shape A is the closed loop's; shape B differs in P and S (same H, so the same inputs).
-SHAPE_A = ArrayConfig(pipelines=2, horizon=6, stage_size=3, max_rollouts=64, sampling="onchip")
-SHAPE_B = ArrayConfig(pipelines=3, horizon=6, stage_size=1, max_rollouts=64, sampling="onchip")
-SMALL_ARRAY = ["rollouts=64", "horizon=6", "array.pipelines=2", "array.stage_size=3", "sampling_source=onchip"]
+RTL = pytest.mark.xdist_group("onchip_p1_h4_s2")
+# Shape A is the closed loop's; shape B differs in P, S and folding (same H, so the same inputs).
+SHAPE_A = ArrayConfig(pipelines=1, horizon=4, stage_size=2, max_rollouts=16, sampling="onchip")
+SHAPE_B = ArrayConfig(pipelines=2, horizon=4, stage_size=4, max_rollouts=16, sampling="onchip",
+                      fold=Fold(addsub=4, mul=4, cmp=1))
+SMALL_ARRAY = ["rollouts=16", "horizon=4", "array.pipelines=1", "array.stage_size=2", "sampling_source=onchip"]
 X0 = np.array([0.1, -0.2, 0.3, 0, 0, 0, 1, 0, 0, 0, 0.05, 0, 0], dtype=np.float32)
-NOMINAL = np.tile(np.float32([6.6708, 0.0, 0.0, 0.0]), (6, 1)) + np.linspace(-0.5, 0.5, 24, dtype=np.float32).reshape(6, 4)
+NOMINAL = np.tile(np.float32([6.6708, 0.0, 0.0, 0.0]), (4, 1)) + np.linspace(-0.5, 0.5, 16, dtype=np.float32).reshape(4, 4)
 PARAMS = CostParams.default((0.2, 0.1, 0.3)).with_box((0.0, -0.1, 0.1), (0.3, 0.2, 0.5), 40.0)
 
 
@@ -181,24 +182,24 @@ def test_rtl_sampled_costs_equal_golden_on_two_shapes(onchip_engines, record_pro
     costs = {}
     for cfg in (SHAPE_A, SHAPE_B):
         engine = onchip_engines(cfg)
-        for n in (1, 4, 64):
+        for n in (1, 4, 16):
             j = engine.costs_sampled(X0, NOMINAL, sp, PARAMS, n).view(np.uint32)
             golden = _golden_costs(cfg, sp, n)
             bad = np.nonzero(j != golden)[0]
             assert not len(bad), f"{cfg.tag}, n = {n}: {len(bad)} costs differ, first {bad[0]}"
             costs[cfg, n] = j
-        record_property("vectors", ("on-chip sampled costs on verilator", 69))
-    assert all(np.array_equal(costs[SHAPE_A, n], costs[SHAPE_B, n]) for n in (1, 4, 64))
-    assert np.array_equal(costs[SHAPE_A, 64][:4], costs[SHAPE_A, 4])
-    other = onchip_engines(SHAPE_A).costs_sampled(X0, NOMINAL, sp.with_batch(4), PARAMS, 64).view(np.uint32)
-    assert np.array_equal(other, _golden_costs(SHAPE_A, sp.with_batch(4), 64)) and not np.array_equal(other, costs[SHAPE_A, 64])
+        record_property("vectors", ("on-chip sampled costs on verilator", 21))
+    assert all(np.array_equal(costs[SHAPE_A, n], costs[SHAPE_B, n]) for n in (1, 4, 16))
+    assert np.array_equal(costs[SHAPE_A, 16][:4], costs[SHAPE_A, 4])
+    other = onchip_engines(SHAPE_A).costs_sampled(X0, NOMINAL, sp.with_batch(4), PARAMS, 16).view(np.uint32)
+    assert np.array_equal(other, _golden_costs(SHAPE_A, sp.with_batch(4), 16)) and not np.array_equal(other, costs[SHAPE_A, 16])
     engine = onchip_engines(SHAPE_A)
-    assert engine.design.bytes_per_batch(64) == 4 * (13 + 54 + 1 + 14) + 4 * 6 * 4
+    assert engine.design.bytes_per_batch(16) == 4 * (13 + 54 + 1 + 14) + 4 * 4 * 4
     with pytest.raises(ValueError, match="samples its inputs on chip: call costs_sampled"):
         engine.costs(X0, onchip_inputs(SHAPE_A, sp, NOMINAL, 4), PARAMS)
     for args, error, message in [((NOMINAL.astype(np.float64), sp, PARAMS, 4), TypeError, "nominal must be float32"),
-                                 ((NOMINAL[:5], sp, PARAMS, 4), ValueError, r"nominal must have shape \(6, 4\)"),
-                                 ((NOMINAL, sp, PARAMS, 65), ValueError, "n = 65 rollouts"),
+                                 ((NOMINAL[:5], sp, PARAMS, 4), ValueError, r"nominal must have shape \(4, 4\)"),
+                                 ((NOMINAL, sp, PARAMS, 17), ValueError, "n = 17 rollouts"),
                                  ((NOMINAL, "seed 7", PARAMS, 4), TypeError, "sp must have words"),
                                  ((NOMINAL, sp, PARAMS, 0), ValueError, "n = 0 rollouts")]:
         with pytest.raises(error, match=message):
@@ -234,7 +235,7 @@ def test_onchip_costs_through_the_axi_top(record_property):
         regmap = engine.design.regmap
         assert [regmap[name].offset for name in ("SEED", "BATCH", "SIGMA_0", "U_MIN_0", "U_MAX_3")] == \
             [0x300, 0x304, 0x308, 0x318, 0x334]
-        for n, batch in ((64, 0), (5, 1)):
+        for n, batch in ((16, 0), (5, 1)):
             j = engine.costs_sampled(X0, NOMINAL, sp.with_batch(batch), PARAMS, n).view(np.uint32)
             assert np.array_equal(j, _golden_costs(SHAPE_A, sp.with_batch(batch), n))
-    record_property("vectors", ("on-chip sampled costs through AXI, verilator", 69))
+    record_property("vectors", ("on-chip sampled costs through AXI, verilator", 21))
