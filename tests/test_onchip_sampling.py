@@ -198,7 +198,7 @@ def test_rtl_sampled_costs_equal_golden_on_two_shapes(onchip_engines, record_pro
     with pytest.raises(ValueError, match="samples its inputs on chip: call costs_sampled"):
         engine.costs(X0, onchip_inputs(SHAPE_A, sp, NOMINAL, 4), PARAMS)
     for args, error, message in [((NOMINAL.astype(np.float64), sp, PARAMS, 4), TypeError, "nominal must be float32"),
-                                 ((NOMINAL[:5], sp, PARAMS, 4), ValueError, r"nominal must have shape \(4, 4\)"),
+                                 ((NOMINAL[:3], sp, PARAMS, 4), ValueError, r"nominal must have shape \(4, 4\)"),
                                  ((NOMINAL, sp, PARAMS, 17), ValueError, "n = 17 rollouts"),
                                  ((NOMINAL, "seed 7", PARAMS, 4), TypeError, "sp must have words"),
                                  ((NOMINAL, sp, PARAMS, 0), ValueError, "n = 0 rollouts")]:
