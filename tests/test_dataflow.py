@@ -165,3 +165,15 @@ def test_nan_outputs_canonical_on_verilator(record_property):
     nans = is_nan_bits(golden)
     assert np.all(golden[nans] == CANONICAL_NAN) and nans[:, :7].sum(axis=0).min() > 20   # NaNs reached every output
     record_property("vectors", ("NaN-policy datapath on verilator", len(x)))
+
+
+@pytest.mark.parametrize("outputs, clash", [({"u": 0}, "'u'"), ({"o_valid": 0}, "'o_valid'")])
+def test_port_group_clash_refused(outputs, clash):
+    """An output group named like an input group or a valid port would become one port driven twice:
+    refused naming it, for the spatial and the folded compiler alike."""
+    from hw.dataflow import FoldedDatapath
+    graph = trace(lambda x, u: {name: x[0] + u[0] for name in outputs}, {"x": 1, "u": 1})
+    with pytest.raises(ValueError, match=clash):
+        Datapath(graph)
+    with pytest.raises(ValueError, match=clash):
+        FoldedDatapath(graph, {"addsub": 1})

@@ -94,13 +94,19 @@ def nan_guarded_outputs(graph):
 
 def datapath_members(graph):
     """Ports of a compiled datapath (spatial or folded): one ``ArrayLayout(32, n)`` per input and
-    output group, named after it, plus ``i_valid`` / ``o_valid``."""
+    output group, named after it, plus ``i_valid`` / ``o_valid``.
+
+    Raises ``ValueError`` naming a group that is both an input and an output, or named like a
+    valid port (it would silently become one port driven twice)."""
+    reserved = set(graph.inputs) & set(graph.outputs) | ({"i_valid", "o_valid"} & (set(graph.inputs) | set(graph.outputs)))
+    if reserved:
+        raise ValueError(f"datapath port group(s) {sorted(reserved)} name both an input and an output, or a "
+                         f"valid port; rename them in the traced function")
     members = {g: In(data.ArrayLayout(32, len(idx))) for g, idx in graph.inputs.items()}
     members["i_valid"] = In(1)
     members.update({g: Out(data.ArrayLayout(32, len(idx))) for g, idx in graph.outputs.items()})
     members["o_valid"] = Out(1)
     return members
-
 
 
 def drive_outputs(m, datapath, read, guard):
