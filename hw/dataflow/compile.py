@@ -109,6 +109,17 @@ def datapath_members(graph):
     return members
 
 
+def drive_valid(m, datapath):
+    """``o_valid``: ``i_valid`` through ``datapath.latency`` flip-flops (``valid_d1`` ..), so it marks
+    the cycle the outputs of an input set appear (spatial and folded datapaths alike)."""
+    valid = datapath.i_valid
+    for stage in range(datapath.latency):
+        reg = Signal(name=f"valid_d{stage + 1}")
+        m.d.sync += reg.eq(valid)
+        valid = reg
+    m.d.comb += datapath.o_valid.eq(valid)
+
+
 def drive_outputs(m, datapath, read, guard):
     """Drive every output port of a compiled datapath (spatial or folded) with ``read(node, cycle)``
     at its latency: a NaN constant as the canonical NaN, a guarded output through
@@ -262,10 +273,5 @@ class Datapath(wiring.Component):
             else:
                 raise AssertionError(node.op)
         drive_outputs(m, self, tap, lambda out, group, k: self._nan_guard(m, out, f"{group}_{k}"))
-        valid = self.i_valid
-        for stage in range(self.latency):
-            reg = Signal(name=f"valid_d{stage + 1}")
-            m.d.sync += reg.eq(valid)
-            valid = reg
-        m.d.comb += self.o_valid.eq(valid)
+        drive_valid(m, self)
         return m

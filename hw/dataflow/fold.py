@@ -47,7 +47,7 @@ from amaranth.lib import wiring
 from hw.fp import make_core, resolve_latency
 from hw.fp.float32 import CANONICAL_NAN, unpack
 
-from .compile import datapath_members, drive_outputs, nan_guarded_outputs
+from .compile import datapath_members, drive_outputs, drive_valid, nan_guarded_outputs
 from .graph import CORE_OPS, INT_LATENCY
 from .modulo import UNIT_KINDS, modulo_schedule
 
@@ -290,12 +290,7 @@ class FoldedDatapath(wiring.Component):
                 sel = table(f"{kind}{u}_{'ab'[k]}_sel", (len(values) - 1).bit_length(), rows)
                 select(operand, sel, values)
         drive_outputs(m, self, read, lambda out, group, k: Mux(unpack(out).is_nan, CANONICAL_NAN, out))
-        valid = self.i_valid
-        for stage in range(self.latency):
-            reg = Signal(name=f"valid_d{stage + 1}")
-            m.d.sync += reg.eq(valid)
-            valid = reg
-        m.d.comb += self.o_valid.eq(valid)
+        drive_valid(m, self)
         return m
 
     @staticmethod
