@@ -7,10 +7,14 @@ from dataclasses import asdict, dataclass
 from hw.kernel import MODELS, get_model
 from hw.kernel.quadrotor import QuadrotorParams
 
-__all__ = ["ArrayConfig", "DEFAULT_VEHICLE", "Fold", "vehicle_hash", "SAMPLING_SOURCES"]
+__all__ = ["ArrayConfig", "DEFAULT_VEHICLE", "Fold", "vehicle_hash", "SAMPLING_SOURCES", "AVERAGING_SOURCES"]
 
 #: Where a batch's inputs come from: streamed by the host, or drawn in the stages (:mod:`hw.kernel.sampling`).
 SAMPLING_SOURCES = ("host", "onchip")
+
+#: Who averages a batch: the host (the array sends N costs), or the averaging unit inside the array
+#: (:class:`hw.mppi.averager.Averager`: the array sends u*, J_min, J_max, the weight sum, the finite count).
+AVERAGING_SOURCES = ("host", "onchip")
 
 #: The vehicle of a configuration that names none (the AscTec Hummingbird, see :class:`QuadrotorParams`).
 DEFAULT_VEHICLE = QuadrotorParams()
@@ -55,13 +59,21 @@ class ArrayConfig:
     sampling : ``"host"`` (the host streams N x H x nu inputs) or ``"onchip"`` (the host sends the
         nominal H x nu and the sampling parameters; every stage draws u = clip(nominal + sigma *
         eps, u_min, u_max) itself, see :mod:`hw.kernel.sampling`).
+    averaging : ``"host"`` (the array sends every cost) or ``"onchip"`` (the array holds an
+        averaging unit, :class:`hw.mppi.averager.Averager`, and per batch either sends the costs or,
+        with its AVG_ENABLE register set, the whole MPPI reduction: u*, J_min, J_max, the weight sum
+        and the finite count; see :mod:`hw.rollout.array`). Needs ``sampling="onchip"`` (the unit
+        regenerates the inputs with the on-chip sampler). The averager's datapaths are spatial (one
+        core per operation, :mod:`hw.fp` default latencies) even in a folded array: ``fold`` folds
+        the stages only.
 
     Raises
     ------
     ValueError
         A shape value is not a positive integer, S does not divide H, the model is unknown, a
         non-default vehicle is given to a model without vehicle parameters, or ``sampling`` is not
-        one of :data:`SAMPLING_SOURCES`. A fold budget has 0 units of a kind the model's stages need.
+        one of :data:`SAMPLING_SOURCES`, ``averaging`` not one of :data:`AVERAGING_SOURCES`, or
+        ``averaging="onchip"`` without ``sampling="onchip"``. A fold budget has 0 units of a kind the model's stages need.
     TypeError
         The vehicle is not of the model's vehicle type, or ``fold`` is neither ``None`` nor a :class:`Fold`.
     """
@@ -74,11 +86,18 @@ class ArrayConfig:
     vehicle: QuadrotorParams = DEFAULT_VEHICLE
     fold: "Fold | None" = None
     sampling: str = "host"
+    averaging: str = "host"
 
     def __post_init__(self):
         if self.sampling not in SAMPLING_SOURCES:
             raise ValueError(f"ArrayConfig sampling {self.sampling!r} unknown; expected one of "
                              f"{', '.join(SAMPLING_SOURCES)}")
+        if self.averaging not in AVERAGING_SOURCES:
+            raise ValueError(f"ArrayConfig averaging {self.averaging!r} unknown; expected one of "
+                             f"{', '.join(AVERAGING_SOURCES)}")
+        if self.averaging == "onchip" and self.sampling != "onchip":
+            raise ValueError(f"ArrayConfig averaging 'onchip' needs sampling 'onchip', not {self.sampling!r} "
+                             "(the averaging unit regenerates the inputs with the on-chip sampler)")
         for name in ("pipelines", "horizon", "stage_size", "max_rollouts"):
             _positive_int(name, getattr(self, name))
         if self.horizon % self.stage_size:
@@ -129,10 +148,10 @@ class ArrayConfig:
     def tag(self):
         """Short deterministic name, e.g. ``p2_h6_s3_n64_quadrotor`` (``..._quadrotor_v3f2a9c1e`` for a
         non-default vehicle, see :attr:`model_tag`; ``..._quadrotor_f4_4_1`` folded, see :attr:`fold_tag`;
-        ``..._onchip`` with on-chip sampling)."""
+        ``..._onchip`` with on-chip sampling, ``..._onchip_avg`` with on-chip averaging too)."""
         tag = (f"p{self.pipelines}_h{self.horizon}_s{self.stage_size}_n{self.max_rollouts}_{self.model_tag}"
                f"{self.fold_tag}")
-        return tag + ("_onchip" if self.sampling == "onchip" else "")
+        return tag + ("_onchip" if self.sampling == "onchip" else "") + ("_avg" if self.averaging == "onchip" else "")
 
     def build_model(self):
         """The kernel this array computes: the model, built for this configuration's vehicle."""

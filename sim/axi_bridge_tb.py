@@ -4,8 +4,9 @@ the socket protocol, which is the same).
 
 Per batch: write N, x0 and params (and any ``writes``, by byte offset: the on-chip sampling words)
 over AXI4-Lite, stream the N input beats on ``s_axis_u`` (one
-frame, TLAST on the last), write CTRL.START, take the cost frame from ``m_axis_cost`` (with random
-``tready`` gaps when ``ready_probability < 1``), then read STATUS, clear DONE and reply. ``AXI_SPEC``
+frame, TLAST on the last), write CTRL.START, take the cost frame from ``m_axis_cost`` (``words_out`` beats:
+N costs, or the result words of a batch averaged on chip; with random ``tready`` gaps when
+``ready_probability < 1``), then read STATUS, clear DONE and reply. ``AXI_SPEC``
 names a JSON file with the register map and the beat size.
 """
 
@@ -35,7 +36,7 @@ async def run_batch(host, msg):
     await host.load(msg["x0"], msg["p"], u, msg["n"], [tuple(w) for w in msg.get("writes", [])])
     start = get_sim_time("ns")
     await host.write("CTRL", 0b001)
-    got = await host.costs(msg["n"])
+    got = await host.costs(msg.get("words_out", msg["n"]))          # N costs, or the result words
     cycles = int(get_sim_time("ns") - start) // CLOCK_NS
     status = await host.read("STATUS")
     await host.write("STATUS", 0b10)

@@ -4,8 +4,9 @@ Connects to the :class:`sim.engines.RTLEngine` listening at ``BRIDGE_ADDRESS`` (
 ``multiprocessing.connection`` framing, key ``BRIDGE_AUTHKEY``), then for every ``batch`` message
 drives the array's host protocol (see :mod:`hw.rollout.array`): write N, x0, p (and any further
 ``writes``, e.g. the on-chip sampling words); stream the N input sequences (one beat per rollout;
-on-chip sampling: the one nominal beat); pulse ``start``; collect (index, J) from ``o_cost`` with the requested back-pressure until
-``done``; reply with what it saw. A ``quit`` message ends the simulation.
+on-chip sampling: the one nominal beat); pulse ``start``; collect (index, word) from ``o_cost`` with the requested back-pressure until
+``done`` (N costs, or the result words of a batch averaged on chip: the testbench does not care
+which); reply with what it saw. A ``quit`` message ends the simulation.
 
 Signals are driven and sampled at the falling clock edge.
 """

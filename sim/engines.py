@@ -20,6 +20,8 @@ import numpy as np
 
 from hw.config import ArrayConfig
 from hw.engine_protocol import EngineBase
+from hw.mppi.average import MppiResult
+from hw.mppi.weights import check_weighting
 from hw.rollout import build_array
 
 from .runner import BUILD_ROOT, build, check_simulator, run_test
@@ -112,14 +114,17 @@ class RTLEngine(EngineBase):
             raise RuntimeError(f"{self.simulator} simulation of {self.design.top} died ({error!r}, "
                                f"{self._sim_error!r}); log: {self._log}") from None
 
-    def run_batch(self, x0, u_seq, params, extra_u=None, poke_while_busy=None, n=None, writes=()):
+    def run_batch(self, x0, u_seq, params, extra_u=None, poke_while_busy=None, n=None, writes=(), words_out=None,
+                  cycle_limit=None):
         """Drive one batch; returns the bridge's raw reply (index, cost bits, cycles, error flags).
 
         ``extra_u``: (M, H, nu) input sequences sent after the N announced ones; ``poke_while_busy``: the
         cycle after start at which to pulse start, a register write and an input beat together.
         ``n``: the N written (default: one rollout per beat of ``u_seq``); ``writes``: (address, uint32)
         register writes after p (on-chip sampling: ``u_seq`` is the one nominal beat, ``writes`` the
-        sampling words).
+        sampling words). ``words_out``: the words the batch sends on the cost stream (default n; the AXI
+        bridge waits for a frame of that many beats; the native one collects until ``done``);
+        ``cycle_limit``: cycles after start before the bridge gives up (default from the static schedule).
         """
         if self.bus == "axi" and (extra_u is not None or poke_while_busy is not None):
             raise ValueError("extra_u and poke_while_busy test the native protocol; the AXI top refuses those "
@@ -133,7 +138,8 @@ class RTLEngine(EngineBase):
                "writes": [list(w) for w in writes],
                "u": _pack_rows(u_seq.reshape(u_seq.shape[0], -1).view(np.uint32)),   # one beat per rollout
                "ready_probability": self.ready_probability, "seed": self._seed,
-               "cycle_limit": 4 * self.design.batch_cycles(n) + 4 * n + 1000}
+               "words_out": n if words_out is None else words_out,
+               "cycle_limit": 4 * self.design.batch_cycles(n) + 4 * n + 1000 if cycle_limit is None else cycle_limit}
         if poke_while_busy is not None:
             msg["poke_while_busy"] = int(poke_while_busy)
         if extra_u is not None:
@@ -158,19 +164,60 @@ class RTLEngine(EngineBase):
             raise ValueError(f"{self.design.top} takes its inputs from the host: build it with "
                              "ArrayConfig(sampling='onchip') for costs_sampled")
         x0, nominal, words, p, n = self.check_sampled_batch(x0, nominal, sp, params, n)
-        address = self.design.regmap.sampling if self.bus == "axi" else lambda k: self.design.sampling_addr + k
-        reply = self.run_batch(x0, nominal[None], params, n=n,
-                               writes=[(address(k), int(w)) for k, w in enumerate(words)])
+        reply = self.run_batch(x0, nominal[None], params, n=n, writes=self._sampling_writes(words, avg_enable=0))
         return self._costs(reply, n)
+
+    def _sampling_writes(self, words, avg_enable, mode=0, temperature=0):
+        """(address, uint32) register writes of the sampling words, then (on an averaging array) the
+        averaging registers AVG_ENABLE, AVG_MODE, AVG_TEMPERATURE; AXI byte offsets with ``bus="axi"``."""
+        regmap, design = self.design.regmap, self.design
+        sampling = regmap.sampling if self.bus == "axi" else lambda k: design.sampling_addr + k
+        writes = [(sampling(k), int(w)) for k, w in enumerate(words)]
+        if self.cfg.averaging == "onchip":
+            averaging = regmap.averaging_reg if self.bus == "axi" else lambda k: design.averaging_addr + k
+            writes += [(averaging(k), int(w)) for k, w in enumerate((avg_enable, mode, temperature))]
+        return writes
+
+    def mppi_step(self, x0, nominal, sp, params, n, weighting="normalized", h=20.0, lam=1.0):
+        """One whole MPPI iteration on the chip: :class:`hw.mppi.average.MppiResult`, the same bits as
+        :meth:`host.engines.GoldenEngine.mppi_step` (u_star, j_min, j_max, weight_sum, finite);
+        ``costs`` is ``None`` (the chip sends only the results).
+
+        Needs an array built with ``ArrayConfig(averaging="onchip")``. Over the bus go N, x0, p, the
+        sampling words, AVG_ENABLE = 1, AVG_MODE, AVG_TEMPERATURE and one beat, the nominal; back
+        come H * nu + 4 words (:mod:`hw.rollout.array`). Every bad argument (weighting, h, lam, the
+        batch) raises before anything is sent to the simulator. The engine can run any number of
+        batches in a row, averaged or not (:meth:`costs_sampled` clears AVG_ENABLE).
+        """
+        if self.cfg.averaging != "onchip":
+            raise ValueError(f"array {self.cfg.tag} has averaging {self.cfg.averaging!r}: build it with "
+                             "ArrayConfig(averaging='onchip') for mppi_step")
+        mode, temperature = check_weighting(weighting, h, lam)
+        x0, nominal, words, p, n = self.check_sampled_batch(x0, nominal, sp, params, n)
+        writes = self._sampling_writes(words, 1, int(np.float32(mode).view(np.uint32)),
+                                       int(np.float32(temperature).view(np.uint32)))
+        count = self.design.n_results
+        reply = self.run_batch(x0, nominal[None], params, n=n, writes=writes, words_out=count,
+                               cycle_limit=4 * self.design.mppi_cycles(n).total + 4 * count + 1000)
+        out = self._words(reply, count, "result words").view(np.uint32)
+        H, nu = nominal.shape
+        u_star = out[:H * nu].reshape(H, nu).view(np.float32)
+        j_min, j_max, weight_sum = (np.uint32(w).view(np.float32) for w in out[H * nu:H * nu + 3])
+        return MppiResult(u_star, j_min, j_max, weight_sum, int(out[H * nu + 3]), None)
 
     def _costs(self, reply, n):
         """J (n,) float32 from a bridge reply, after checking its error flags and indices."""
+        return self._words(reply, n, "costs")
+
+    def _words(self, reply, n, what):
+        """The n words (float32 view) of a bridge reply, placed by index, after checking its error flags
+        and that each index 0 .. n-1 came exactly once."""
         if "error_message" in reply or reply["error"]:
             raise RuntimeError(f"{self.design.top}: {reply.get('error_message', '')} error flags {reply['error']:#x}")
         index = np.asarray(reply["index"], dtype=np.int64)
         if len(index) != n or not np.array_equal(np.sort(index), np.arange(n)):
             raise RuntimeError(f"{self.design.top} returned indices {sorted(index.tolist())[:10]}... "
-                               f"({len(index)} costs) for a batch of {n}")
+                               f"({len(index)} {what}) where {n} were due")
         j = np.empty(n, dtype=np.uint32)
         j[index] = np.asarray(reply["cost"], dtype=np.uint32)
         self.last_cycles = reply["cycles"]

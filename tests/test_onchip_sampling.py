@@ -1,6 +1,8 @@
 """On-chip sampling: SamplingParams and onchip_inputs (the golden sampler), their checks, and the
 sampled rollout graph against the golden inputs."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -146,10 +148,12 @@ from host.scenario import load_scenario, parse_overrides            # noqa: E402
 from sim.engines import RTLEngine                                   # noqa: E402
 
 RTL = pytest.mark.xdist_group("onchip_p1_h4_s2")
-# Shape A is the closed loop's; shape B differs in P, S and folding (same H, so the same inputs).
-SHAPE_A = ArrayConfig(pipelines=1, horizon=4, stage_size=2, max_rollouts=16, sampling="onchip")
+# Shape A is the closed loop's; shape B differs in P, S and folding (same H, so the same inputs). Both
+# hold the averaging unit (tests/test_onchip_averaging.py runs mppi_step on the same builds); with
+# AVG_ENABLE = 0, which costs_sampled writes, they send their costs as without it.
+SHAPE_A = ArrayConfig(pipelines=1, horizon=4, stage_size=2, max_rollouts=16, sampling="onchip", averaging="onchip")
 SHAPE_B = ArrayConfig(pipelines=2, horizon=4, stage_size=4, max_rollouts=16, sampling="onchip",
-                      fold=Fold(addsub=4, mul=4, cmp=1))
+                      fold=Fold(addsub=4, mul=4, cmp=1), averaging="onchip")
 SMALL_ARRAY = ["rollouts=16", "horizon=4", "array.pipelines=1", "array.stage_size=2", "sampling_source=onchip"]
 X0 = np.array([0.1, -0.2, 0.3, 0, 0, 0, 1, 0, 0, 0, 0.05, 0, 0], dtype=np.float32)
 NOMINAL = np.tile(np.float32([6.6708, 0.0, 0.0, 0.0]), (4, 1)) + np.linspace(-0.5, 0.5, 16, dtype=np.float32).reshape(4, 4)
@@ -194,7 +198,7 @@ def test_rtl_sampled_costs_equal_golden_on_two_shapes(onchip_engines, record_pro
     other = onchip_engines(SHAPE_A).costs_sampled(X0, NOMINAL, sp.with_batch(4), PARAMS, 16).view(np.uint32)
     assert np.array_equal(other, _golden_costs(SHAPE_A, sp.with_batch(4), 16)) and not np.array_equal(other, costs[SHAPE_A, 16])
     engine = onchip_engines(SHAPE_A)
-    assert engine.design.bytes_per_batch(16) == 4 * (13 + 54 + 1 + 14) + 4 * 4 * 4
+    assert engine.design.bytes_per_batch(16) == 4 * (13 + 54 + 1 + 14 + 3) + 4 * 4 * 4
     with pytest.raises(ValueError, match="samples its inputs on chip: call costs_sampled"):
         engine.costs(X0, onchip_inputs(SHAPE_A, sp, NOMINAL, 4), PARAMS)
     for args, error, message in [((NOMINAL.astype(np.float64), sp, PARAMS, 4), TypeError, "nominal must be float32"),
@@ -213,9 +217,9 @@ def test_rtl_sampled_costs_equal_golden_on_two_shapes(onchip_engines, record_pro
 def test_onchip_closed_loop_rtl_and_golden_fly_identically(onchip_engines, simulator, steps, record_property):
     scenario = load_scenario("obstacle", parse_overrides(SMALL_ARRAY + [f"duration_s={steps * 0.02:.2f}"]))
     cfg = scenario.array_config()
-    assert cfg == SHAPE_A
+    assert replace(cfg, averaging="onchip") == SHAPE_A               # the RTL: the same array with the unit
     golden = fly(scenario, open_engine("golden", cfg), progress=False)
-    rtl = fly(scenario, onchip_engines(cfg, simulator), progress=False)
+    rtl = fly(scenario, onchip_engines(SHAPE_A, simulator), progress=False)
     host = fly(load_scenario("obstacle", parse_overrides(SMALL_ARRAY[:-1] + [f"duration_s={steps * 0.02:.2f}"])),
                open_engine("golden", cfg), progress=False)
     assert golden.commands.shape == (steps, 4)

@@ -18,6 +18,9 @@ def register(sub):
     add_fold_option(p)
     p.add_argument("--sampling", default="host", choices=("host", "onchip"),
                    help="who draws the inputs: host (streamed) or onchip (the stages; default host)")
+    p.add_argument("--averaging", default="host", choices=("host", "onchip"),
+                   help="who averages a batch: host (the array sends the costs) or onchip (an averaging unit "
+                        "in the array sends u*; needs --sampling onchip; default host)")
     p.add_argument("--lint", action="store_true",
                    help="lint each distinct module with verilator --lint-only -Wall (children as stubs, waivers "
                         "in sim/lint.vlt); exit status 1 on any warning outside the waivers")
@@ -30,7 +33,7 @@ def run(args):
     from hw.verilog import write_fp_cores
     cfg = ArrayConfig(pipelines=args.pipelines, horizon=args.horizon, stage_size=args.stage_size,
                       max_rollouts=args.max_rollouts, model=args.model, fold=args.fold,
-                      sampling=args.sampling)                                # checked before any work
+                      sampling=args.sampling, averaging=args.averaging)      # checked before any work
     start = time.monotonic()
     cores = write_fp_cores(args.out)
     print(f"float cores: {len(cores)} files in {args.out / 'fp'} (every op at every latency)")
@@ -45,6 +48,11 @@ def run(args):
     print(f"  rollout datapath latency {design.rollout_latency} cycles, stage loop {design.loop_cycles} cycles, "
           f"II {timing.ii}: {timing.rollouts_per_cycle:g} rollouts/cycle; "
           f"a batch of N = {min(200, cfg.max_rollouts)} takes {timing.batch_cycles(min(200, cfg.max_rollouts))} cycles")
+    if design.averager is not None:
+        n = min(200, cfg.max_rollouts)
+        cycles = design.mppi_cycles(n)
+        print(f"  averaging unit {design.averager.__class__.__name__}: N = {n} averaged on chip takes {cycles.total} "
+              f"cycles (rollouts {cycles.rollouts}, averaging {cycles.averaging}, {cycles.results} result words)")
     regs = design.regmap.write(args.out / cfg.tag)
     print(f"AXI top {design.axi_top} (AXI4-Lite + AXI4-Stream); register map: {', '.join(map(str, regs))}")
     status = lint_and_report([*cores, *files]) if args.lint else 0

@@ -6,6 +6,9 @@ generated shape (P, H, S, NMAX) and the model's sizes (nx, nu, n_params): identi
 hold them as read-only constants, and the x0 and params windows have one register per word. With
 on-chip sampling (``cfg.sampling == "onchip"``) a third window holds the sampling parameters (SEED,
 BATCH, SIGMA_c, U_MIN_c, U_MAX_c) and the input stream carries one beat per batch, the nominal.
+With on-chip averaging (``cfg.averaging == "onchip"``) three more registers follow at 0x340
+(AVG_ENABLE, AVG_MODE, AVG_TEMPERATURE: :mod:`hw.rollout.array`); a batch with AVG_ENABLE set sends
+H * nu + 4 result words on ``m_axis_cost`` instead of N costs (TLAST on the last).
 :class:`hw.bus.top.AxiTop` decodes addresses from this map, the C header and the testbenches read
 the same offsets, so a register moved here moves everywhere.
 
@@ -33,6 +36,7 @@ MAGIC = 0x4D505049          # ASCII "MPPI"
 VERSION = 0x0001_0000        # major.minor in the upper / lower 16 bits
 ADDR_BITS = 12               # a 4 KiB window
 X0_BASE, PARAMS_BASE, SAMPLING_BASE = 0x100, 0x200, 0x300
+AVERAGING_BASE = 0x340       # AVG_ENABLE, AVG_MODE, AVG_TEMPERATURE (on-chip averaging)
 
 CTRL_START, CTRL_SOFT_RESET, CTRL_IRQ_EN = 1 << 0, 1 << 1, 1 << 2
 STATUS_BUSY, STATUS_DONE = 1 << 0, 1 << 1
@@ -88,6 +92,11 @@ class RegisterMap:
                              f"{(params_end - PARAMS_BASE) // 4}-word params window")
         self.sampling_names = ([n.replace("[", "_").replace("]", "").upper() for n in sampling_register_names(nu)]
                                if self.onchip else [])
+        if AVERAGING_BASE < SAMPLING_BASE + 4 * len(self.sampling_names):
+            raise ValueError(f"{len(self.sampling_names)} sampling words do not fit below the averaging "
+                             f"registers at {AVERAGING_BASE:#x}")
+        self.averaging = cfg.averaging == "onchip"
+        self.averaging_names = ["AVG_ENABLE", "AVG_MODE", "AVG_TEMPERATURE"] if self.averaging else []
         model_id = list(MODELS).index(cfg.model)
         ident = [("MAGIC", MAGIC, "0x4D505049, ASCII \"MPPI\""),
                  ("VERSION", VERSION, "register map version: major in [31:16], minor in [15:0]"),
@@ -129,6 +138,13 @@ class RegisterMap:
         regs += [Register(name, SAMPLING_BASE + 4 * k, "rw", "on-chip sampling: " + (
                      "generator key word (uint32)" if k < 2 else "float32 bits"), busy_locked=True)
                  for k, name in enumerate(self.sampling_names)]
+        avg_docs = {"AVG_ENABLE": "on-chip averaging: bit 0 set: the batch is averaged on chip and m_axis_cost "
+                                  f"carries {cfg.horizon * nu + 4} result words (u*[t][c] at index t * {nu} + c, "
+                                  "then J_min, J_max, weight sum, finite count) instead of N costs",
+                    "AVG_MODE": "on-chip averaging: weighting, float32 bits (1.0 normalized, 0.0 lambda)",
+                    "AVG_TEMPERATURE": "on-chip averaging: h (normalized) or lambda, float32 bits"}
+        regs += [Register(name, AVERAGING_BASE + 4 * k, "rw", avg_docs[name], busy_locked=True)
+                 for k, name in enumerate(self.averaging_names)]
         self.registers = tuple(regs)
         self.by_name = {r.name: r for r in regs}
 
@@ -144,6 +160,15 @@ class RegisterMap:
     def sampling(self, k):
         """Byte offset of sampling word k (seed, batch, sigma, u_min, u_max; on-chip sampling)."""
         return SAMPLING_BASE + 4 * k
+
+    def averaging_reg(self, k):
+        """Byte offset of averaging word k (AVG_ENABLE, AVG_MODE, AVG_TEMPERATURE; on-chip averaging)."""
+        return AVERAGING_BASE + 4 * k
+
+    @property
+    def result_words(self):
+        """Beats on ``m_axis_cost`` of a batch averaged on chip: u* (H * nu), J_min, J_max, weight sum, finite."""
+        return self.cfg.horizon * self.nu + 4
 
     @property
     def beats(self):
@@ -198,7 +223,13 @@ class RegisterMap:
                   f"#define MPPI_PARAMS_COUNT {self.n_params}u", "",
                   f"/* s_axis_u: one beat per {'batch (the nominal)' if self.onchip else 'rollout'}, {self.cfg.horizon * self.nu} float32 words (u[t][c] at word t * "
                   f"{self.nu} + c); m_axis_cost: 64 bits, rollout index in [15:0], cost (float32) in [63:32]. */",
-                  f"#define MPPI_U_BEAT_WORDS {self.cfg.horizon * self.nu}u", "", f"#endif /* {guard} */", ""]
+                  f"#define MPPI_U_BEAT_WORDS {self.cfg.horizon * self.nu}u", ""]
+        if self.averaging:
+            lines += ["/* AVG_ENABLE set: m_axis_cost carries MPPI_RESULT_WORDS beats, index k in [15:0], word in "
+                      "[63:32]: u*[t][c] at k = t * NU + c, then J_min, J_max, weight sum (float32), finite (uint32). */",
+                      f"#define MPPI_RESULT_WORDS {self.result_words}u",
+                      f"#define MPPI_RESULT_J_MIN {self.result_words - 4}u", ""]
+        lines += [f"#endif /* {guard} */", ""]
         return "\n".join(lines)
 
     def write(self, out_dir):

@@ -14,7 +14,11 @@ Input back-pressure: ``s_axis_u_tready`` is high only while idle with fewer than
 (and not in a cycle that writes a register to the array), so no beat is ever dropped; a beat whose
 ``tlast`` differs from "this is beat N" sets STATUS.ERR_TLAST. A new batch needs N written again.
 With on-chip sampling the batch's input is one beat (the nominal, TLAST on it) and the sampling
-registers (SEED, BATCH, SIGMA_c, U_MIN_c, U_MAX_c) write through to the array's.
+registers (SEED, BATCH, SIGMA_c, U_MIN_c, U_MAX_c) write through to the array's. With on-chip
+averaging so do AVG_ENABLE, AVG_MODE and AVG_TEMPERATURE; a batch started with AVG_ENABLE bit 0 set
+sends H * nu + 4 result words on ``m_axis_cost`` (index k in [15:0], the word in [63:32]: u*[t][c]
+at k = t * nu + c, then J_min, J_max, weight sum, finite), ``tlast`` and DONE on the last of them,
+and COST_COUNT counts them.
 
 Soft reset (CTRL.SOFT_RESET): one cycle later the array and every register of the map reset, as
 on ``aresetn``; the AXI4-Lite handshakes are not reset, so the write that asked for it completes.
@@ -79,12 +83,15 @@ class AxiTop(wiring.Component):
         # Registers of the map (core domain).
         n = Signal(range(nmax + 1))
         u_count = Signal(range(nmax + 1))
-        cost_count = Signal(range(nmax + 1))
+        cost_count = Signal(range(max(nmax, rm.result_words if rm.averaging else 0) + 1))
         irq_en, done, err_tlast = Signal(), Signal(), Signal()
         x0 = Signal(data.ArrayLayout(32, nx))
         p = Signal(data.ArrayLayout(32, n_p))
         n_s = len(rm.sampling_names)
         sampling = Signal(data.ArrayLayout(32, max(n_s, 1)))
+        n_a = len(rm.averaging_names)
+        averaging = Signal(data.ArrayLayout(32, max(n_a, 1)))
+        out_words = Mux(averaging[0][0], rm.result_words, n) if n_a else n   # beats on m_axis_cost per batch
         beats = n if rm.beats is None else rm.beats            # input beats a batch needs
         busy = arr.busy
 
@@ -129,6 +136,10 @@ class AxiTop(wiring.Component):
                 with m.If(addr == rm.sampling(k)):
                     m.d.core += sampling[k].eq(wdata)
                     m.d.comb += [cfg_we.eq(1), arr.cfg_addr.eq(self.n_addr + 1 + k)]
+            for k in range(n_a):
+                with m.If(addr == rm.averaging_reg(k)):
+                    m.d.core += averaging[k].eq(wdata)
+                    m.d.comb += [cfg_we.eq(1), arr.cfg_addr.eq(self.n_addr + 1 + n_s + k)]
             with m.If(addr == rm["N"].offset):
                 m.d.core += [n.eq(wdata), u_count.eq(0), done.eq(0), err_tlast.eq(0)]
                 m.d.comb += [cfg_we.eq(1), arr.cfg_addr.eq(self.n_addr)]
@@ -155,6 +166,7 @@ class AxiTop(wiring.Component):
         values.update({f"X0_{k}": x0[k] for k in range(nx)})
         values.update({f"PARAMS_{k}": p[k] for k in range(n_p)})
         values.update({name: sampling[k] for k, name in enumerate(rm.sampling_names)})
+        values.update({name: averaging[k] for k, name in enumerate(rm.averaging_names)})
         with m.Switch(word(bus.rd_addr)):
             for reg in rm.registers:
                 with m.Case(reg.offset):
@@ -173,9 +185,10 @@ class AxiTop(wiring.Component):
             with m.If(self.s_axis_u_tlast != (u_count + 1 == beats)):
                 m.d.core += err_tlast.eq(1)
 
-        # Output stream: (index, cost), TLAST on the N-th cost, which also raises DONE.
+        # Output stream: (index, cost), TLAST on the N-th cost (averaged on chip: the last result word),
+        # which also raises DONE.
         out = arr.o_cost
-        last = cost_count + 1 == n
+        last = cost_count + 1 == out_words
         m.d.comb += [self.m_axis_cost_tdata.eq(Cat(out.payload.index, Const(0, 16), out.payload.cost)),
                      self.m_axis_cost_tvalid.eq(out.valid), out.ready.eq(self.m_axis_cost_tready),
                      self.m_axis_cost_tlast.eq(last)]

@@ -91,7 +91,9 @@ class MppiResult:
     j_min, j_max : float32, over the finite costs (+inf, -inf when there is none).
     weight_sum : float32, sum of the weights (>= 1 when ``finite > 0``, else 0).
     finite : int, the number of finite costs; 0 flags a batch without weights.
-    costs : (N,) float32, the rollout costs the weights were made of.
+    costs : (N,) float32, the rollout costs the weights were made of (:class:`host.engines.GoldenEngine`);
+        ``None`` from :class:`sim.engines.RTLEngine`: a batch averaged on chip sends only the result
+        words, not its costs.
     """
 
     u_star: np.ndarray
@@ -99,7 +101,7 @@ class MppiResult:
     j_max: np.float32
     weight_sum: np.float32
     finite: int
-    costs: np.ndarray
+    costs: np.ndarray | None
 
 
 def mppi_reduce(costs, u_seq, nominal, weighting="normalized", h=20.0, lam=1.0):

@@ -66,18 +66,22 @@ class Averager(wiring.Component):
     ----------
     horizon, nu, max_rollouts : H, input channels, NMAX (the cost buffer's depth).
     latencies : core latency per op (``hw.fp`` defaults for the rest), for every datapath and core.
+    core_factory : callable ``(op, latency) -> component`` for every float core (default
+        :func:`hw.fp.make_core`; the array's emitter passes its black-box hook, so the cores are
+        emitted once and the unit's module holds only its own logic).
     """
 
-    def __init__(self, horizon, nu, max_rollouts, latencies=None):
+    def __init__(self, horizon, nu, max_rollouts, latencies=None, core_factory=None):
         for name, value in (("horizon", horizon), ("nu", nu), ("max_rollouts", max_rollouts)):
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ValueError(f"Averager {name} must be a positive integer, not {value!r}")
         self.horizon, self.nu, self.max_rollouts = horizon, nu, max_rollouts
-        self.weight_dp = Datapath(trace(weight_fn, WEIGHT_INPUTS, static=("wp",)), latencies)
+        self._core = core_factory or make_core
+        self.weight_dp = Datapath(trace(weight_fn, WEIGHT_INPUTS, static=("wp",)), latencies, self._core)
         self.sampler_dp = Datapath(trace(sampler_fn, {"key": 2, "ctr": 2, "nominal": nu, "sp": 3 * nu},
-                                         static=("key", "sp"), uint32=("key", "ctr")), latencies)
+                                         static=("key", "sp"), uint32=("key", "ctr")), latencies, self._core)
         self.finish_dp = Datapath(trace(finish_fn, {"acc": ACC_INTERLEAVE * nu, "ws": ACC_INTERLEAVE},
-                                        static=("ws",)), latencies)
+                                        static=("ws",)), latencies, self._core)
         self.latencies = self.weight_dp.latencies
         words = lambda k: data.ArrayLayout(32, k)
         super().__init__({
@@ -126,7 +130,7 @@ class Averager(wiring.Component):
         m.d.sync += rd_valid.eq(0)
 
         # pass 1: extrema (combinational compares on the word just read)
-        lt_min, lt_max = make_core("lt", 0), make_core("lt", 0)
+        lt_min, lt_max = self._core("lt", 0), self._core("lt", 0)
         m.submodules.lt_min, m.submodules.lt_max = lt_min, lt_max
         word = cost_r.data
         is_finite = word[23:31] != 0xFF
@@ -138,7 +142,7 @@ class Averager(wiring.Component):
                      wdp.j[0].eq(word)]
         w_count = Signal(range(self.max_rollouts + 1))
         ws = [Signal(32, name=f"ws{q}") for q in range(Q)]
-        ws_add = make_core("add", lat_add)
+        ws_add = self._core("add", lat_add)
         m.submodules.ws_add = ws_add
         q_in = Signal(range(Q))
         ws_sel = Signal(32)
@@ -196,7 +200,7 @@ class Averager(wiring.Component):
                     m.d.comb += old.eq(partials[q][0].data)
         summed = Signal(32 * nu)
         for c in range(nu):
-            mul, add = make_core("mul", lat_mul), make_core("add", lat_add)
+            mul, add = self._core("mul", lat_mul), self._core("add", lat_add)
             m.submodules[f"acc_mul{c}"], m.submodules[f"acc_add{c}"] = mul, add
             first = at_prod.i < Q                                      # partials start at +0
             m.d.comb += [mul.a.eq(wbuf_r.data), mul.b.eq(sdp.u[c]), mul.i_valid.eq(1),

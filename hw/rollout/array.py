@@ -24,6 +24,23 @@ sigma, u_min, u_max: :attr:`RolloutArray.sampling_addr` onwards, see :mod:`.regf
 inputs are **one** beat on ``i_u``, the nominal sequence (same layout), which lands in every
 pipeline's stages; each stage draws its rollouts' inputs from it. A start needs that one beat.
 
+On-chip averaging (``cfg.averaging == "onchip"``, on-chip sampling too): after the sampling
+registers come three averaging registers (:attr:`RolloutArray.averaging_addr` onwards):
+AVG_ENABLE (bit 0), AVG_MODE (float32 ``hw.mppi.weights.MODE_NORMALIZED`` / ``MODE_LAMBDA``) and
+AVG_TEMPERATURE (float32 h or lambda, as :func:`hw.mppi.weights.check_weighting` returns them). A
+start takes AVG_ENABLE for its batch:
+
+- 0: the batch runs as without the unit: N costs on ``o_cost`` (``costs_sampled`` works unchanged).
+- 1: the costs go into the averaging unit (:class:`hw.mppi.averager.Averager`; ``o_cost`` is idle
+  meanwhile), the N-th cost starts it with the batch's key and sigma / u_min / u_max (the sampling
+  registers), the nominal of the batch's beat (kept in an H * nu * 32-bit register, written when the
+  beat is taken), N, AVG_MODE and AVG_TEMPERATURE. When it is done, ``H * nu + 4`` result words
+  leave on ``o_cost`` in the cost layout (word number k in the index field, the 32-bit word in the
+  cost field), k in order: k = t * nu + c is u*[t, c], then J_min, J_max, the weight sum (float32
+  bits) and the finite count (uint32). ``busy`` stays high until the last result word is
+  transferred, then ``done`` rises. Back-pressure on ``o_cost`` holds the word (valid and payload
+  stay) until taken. Cycles: :meth:`hw.rollout.emit.ArrayDesign.mppi_cycles`.
+
 Parameter settling: values the datapaths compute from parameters alone need
 ``settle_cycles`` (:attr:`hw.dataflow.Datapath.static_settle_cycles`, the larger of the rollout and
 the terminal datapath) cycles after a write of p. A start accepted sooner **waits**: ``busy``
@@ -39,11 +56,12 @@ duplicates one (:mod:`.arbiter`).
 
 Parts, composed here: :class:`~.regfile.RegisterFile` (x0, p, N), :class:`~.loader.InputLoader`
 (beats -> banks), :class:`~.scheduler.Scheduler` (phase, feeds), :class:`~.arbiter.CostArbiter`
-(FIFOs -> ``o_cost``); this module adds the batch state (busy, done, error).
+(FIFOs -> ``o_cost``), the averaging unit when there is one; this module adds the batch state
+(busy, done, error) and, with on-chip averaging, the nominal register and the result words.
 """
 
 from amaranth.hdl import Cat, Module, Mux, Signal
-from amaranth.lib import stream, wiring
+from amaranth.lib import data, stream, wiring
 from amaranth.lib.wiring import In, Out
 
 from .arbiter import INDEX_BITS, CostArbiter, check_index_bits, output_layout
@@ -52,7 +70,8 @@ from .loader import InputLoader, beat_layout
 from .regfile import ADDR_BITS, RegisterFile, check_address_bits
 from .scheduler import Scheduler
 
-__all__ = ["RolloutArray", "output_layout", "check_widths", "ERR_START", "ERR_OVERFLOW", "ERR_BUSY",
+__all__ = ["RolloutArray", "output_layout", "check_widths", "AVERAGING_REGISTERS", "RESULT_SCALARS",
+           "averaging_words", "result_words", "ERR_START", "ERR_OVERFLOW", "ERR_BUSY",
            "INDEX_BITS", "ADDR_BITS"]
 
 ERR_START, ERR_OVERFLOW, ERR_BUSY = 1, 2, 4
@@ -63,10 +82,26 @@ def sampling_words(cfg, nu):
     return 2 + 3 * nu if cfg.sampling == "onchip" else 0
 
 
+#: Averaging registers after the sampling words (on-chip averaging): AVG_ENABLE, AVG_MODE, AVG_TEMPERATURE.
+AVERAGING_REGISTERS = ("AVG_ENABLE", "AVG_MODE", "AVG_TEMPERATURE")
+#: Result words after u* (H * nu words) in on-chip averaging mode.
+RESULT_SCALARS = ("j_min", "j_max", "weight_sum", "finite")
+
+
+def averaging_words(cfg):
+    """Averaging registers of ``cfg``: 3 with on-chip averaging, else 0."""
+    return len(AVERAGING_REGISTERS) if cfg.averaging == "onchip" else 0
+
+
+def result_words(cfg, nu):
+    """Words a batch averaged on chip sends on ``o_cost``: u* (H * nu), J_min, J_max, weight sum, finite."""
+    return cfg.horizon * nu + len(RESULT_SCALARS)
+
+
 def check_widths(cfg, nx, n_params, nu=0):
     """Raise ``ValueError`` naming the numbers if NMAX or the register count exceed their fields."""
     check_index_bits(cfg.max_rollouts, cfg.pipelines)
-    check_address_bits(nx, n_params, sampling_words(cfg, nu))
+    check_address_bits(nx, n_params, sampling_words(cfg, nu), averaging_words(cfg))
 
 
 class RolloutArray(wiring.Component):
@@ -80,6 +115,8 @@ class RolloutArray(wiring.Component):
     rollouts_per_pipeline : R.
     settle_cycles : cycles the parameters need after a write before a batch may begin.
     ii : the datapaths' initiation interval (1: spatial; folded, see :mod:`.timing`).
+    averager : the averaging unit (:class:`hw.mppi.averager.Averager` or a black box with its
+        ports) when ``cfg.averaging == "onchip"``, else ``None``.
 
     Raises
     ------
@@ -87,10 +124,15 @@ class RolloutArray(wiring.Component):
         If NMAX does not fit the 16-bit index of ``o_cost`` or the registers the 8-bit ``cfg_addr``.
     """
 
-    def __init__(self, cfg, pipelines, nx, nu, n_params, loop_cycles, rollouts_per_pipeline, settle_cycles=0, ii=1):
+    def __init__(self, cfg, pipelines, nx, nu, n_params, loop_cycles, rollouts_per_pipeline, settle_cycles=0, ii=1,
+                 averager=None):
         check_widths(cfg, nx, n_params, nu)
         if len(pipelines) != cfg.pipelines:
             raise ValueError(f"{len(pipelines)} pipelines given for an array of P = {cfg.pipelines}")
+        if (averager is not None) != (cfg.averaging == "onchip"):
+            raise ValueError(f"an array with averaging {cfg.averaging!r} takes "
+                             f"{'an' if cfg.averaging == 'onchip' else 'no'} averaging unit")
+        self._averager = averager
         self.cfg = cfg
         self._pipes = pipelines
         self.nx, self.nu, self.n_params = nx, nu, n_params
@@ -101,6 +143,9 @@ class RolloutArray(wiring.Component):
         self.n_addr = nx + n_params
         self.sampling_addr = self.n_addr + 1          # first sampling register (on-chip sampling)
         self.n_sampling = sampling_words(cfg, nu)
+        self.averaging_addr = self.sampling_addr + self.n_sampling   # AVG_ENABLE (on-chip averaging)
+        self.n_averaging = averaging_words(cfg)
+        self.n_results = result_words(cfg, nu) if averager is not None else 0
         self.idx_bits = index_bits(rollouts_per_pipeline)
         super().__init__({
             "cfg_we": In(1), "cfg_addr": In(ADDR_BITS), "cfg_data": In(32), "start": In(1),
@@ -114,7 +159,7 @@ class RolloutArray(wiring.Component):
         cfg, P, R = self.cfg, self.cfg.pipelines, self.rpp
         onchip = self.n_sampling > 0
         m.submodules.regs = regs = RegisterFile(self.nx, self.n_params, cfg.max_rollouts, self.settle_cycles,
-                                                self.n_sampling)
+                                                self.n_sampling, self.n_averaging)
         m.submodules.loader = loader = InputLoader(self.nu, cfg.horizon, P, R, cfg.max_rollouts,
                                                    1 if onchip else None)
         m.submodules.scheduler = sched = Scheduler(P, cfg.stage_size, self.loop_cycles, R, cfg.max_rollouts, self.ii)
@@ -128,9 +173,10 @@ class RolloutArray(wiring.Component):
         m.d.comb += [self.busy.eq(busy), self.done.eq(done), self.error.eq(error)]
         m.d.comb += go.eq(self.start & ~busy & (regs.n != 0) & loader.loaded_all & ~regs.announce)
         m.d.comb += refused_start.eq(self.start & ~go)
+        avg_on, batch_end = Signal(), Signal()      # this batch is averaged on chip; its last word leaves
         with m.If(go):
             m.d.sync += [busy.eq(1), done.eq(0)]
-        with m.If(arbiter.last):
+        with m.If(batch_end):
             m.d.sync += [busy.eq(0), done.eq(1)]
         with m.If(regs.announce):
             m.d.sync += done.eq(0)
@@ -143,7 +189,11 @@ class RolloutArray(wiring.Component):
                      loader.consume.eq(arbiter.last), sched.go.eq(go), sched.run.eq(busy & regs.settled),
                      sched.n.eq(regs.n), arbiter.n.eq(regs.n), arbiter.clear.eq(go)]
         wiring.connect(m, wiring.flipped(self.i_u), loader.i_u)
-        wiring.connect(m, arbiter.o_cost, wiring.flipped(self.o_cost))
+        if self._averager is None:
+            m.d.comb += batch_end.eq(arbiter.last)
+            wiring.connect(m, arbiter.o_cost, wiring.flipped(self.o_cost))
+        else:
+            self._elaborate_averaging(m, regs, loader, arbiter, go, avg_on, batch_end)
 
         # Parts to the pipelines.
         wiring.connect(m, regs.params, *(pipe.params for pipe in self._pipes))
@@ -157,3 +207,42 @@ class RolloutArray(wiring.Component):
                 m.d.comb += [pipe.sampling.key.eq(words[:64]), pipe.sampling.sp.eq(words[64:]), pipe.q.eq(q)]
             wiring.connect(m, pipe.o_cost, arbiter.i_costs[q])
         return m
+
+    def _elaborate_averaging(self, m, regs, loader, arbiter, go, avg_on, batch_end):
+        """The averaging unit between the arbiter and ``o_cost`` (module docstring, on-chip averaging)."""
+        avg, nu, H = self._averager, self.nu, self.cfg.horizon
+        m.submodules.averager = avg
+        costs, out = arbiter.o_cost, self.o_cost
+        nominal = Signal(data.ArrayLayout(32, H * nu))        # the batch's nominal, written with its beat
+        with m.If(loader.bank.we):
+            m.d.sync += nominal.eq(loader.bank.data)
+        with m.If(go):
+            m.d.sync += avg_on.eq(regs.averaging[0][0])
+        words = regs.sampling.as_value()
+        m.d.comb += [avg.cost_we.eq(avg_on & costs.valid), avg.cost_idx.eq(costs.payload.index),
+                     avg.cost_j.eq(costs.payload.cost), avg.start.eq(avg_on & arbiter.last),
+                     avg.n.eq(regs.n), avg.mode.eq(regs.averaging[1]), avg.temperature.eq(regs.averaging[2]),
+                     avg.key.eq(words[:64]), avg.sp.eq(words[64:]), avg.nominal.eq(nominal)]
+
+        # Result words: from the unit's done (sticky, cleared at its start) to the last transfer.
+        results = [avg.u_star[k] for k in range(H * nu)] + [avg.j_min, avg.j_max, avg.weight_sum, avg.finite]
+        waiting = Signal()                                    # the unit runs or its words are leaving
+        k = Signal(range(len(results)))
+        word = Signal(32)
+        with m.Switch(k):
+            for number, value in enumerate(results):
+                with m.Case(number):
+                    m.d.comb += word.eq(value)
+        sending = waiting & avg.done
+        sent = sending & out.ready
+        m.d.comb += [costs.ready.eq(Mux(avg_on, 1, out.ready)),
+                     out.valid.eq(Mux(avg_on, sending, costs.valid)),
+                     out.payload.index.eq(Mux(avg_on, k, costs.payload.index)),
+                     out.payload.cost.eq(Mux(avg_on, word, costs.payload.cost)),
+                     batch_end.eq(Mux(avg_on, sent & (k == len(results) - 1), arbiter.last))]
+        with m.If(avg.start):
+            m.d.sync += [waiting.eq(1), k.eq(0)]
+        with m.If(sent):
+            m.d.sync += k.eq(k + 1)
+            with m.If(k == len(results) - 1):
+                m.d.sync += [waiting.eq(0), k.eq(0)]

@@ -12,6 +12,7 @@ from hw.dataflow import CORE_OPS, Datapath, FoldedDatapath, ii_bound, modulo_sch
 from hw.fp import MAX_LATENCY, core_name, make_core, resolve_latency
 from hw.kernel import trace_stages
 from hw.kernel.sampling import trace_sampled_stage
+from hw.mppi.averager import Averager
 
 from .array import RolloutArray, check_widths
 from .interfaces import index_bits
@@ -39,6 +40,7 @@ class AssembledArray:
     rollouts_per_pipeline: int    # R
     settle_cycles: int            # cycles parameters need after a write (static subexpressions)
     ii: int = 1                   # cycles between input sets of every datapath (1: spatial)
+    averager: object = None       # the averaging unit (:class:`hw.mppi.averager.Averager`), on-chip averaging
 
     @property
     def timing(self):
@@ -94,7 +96,10 @@ def assemble_array(cfg, model, latencies=None, instance=inline, name=None):
     :attr:`hw.config.ArrayConfig.model_tag`, which carries the vehicle's hash). Widths are checked
     (:func:`~.array.check_widths`) before anything is built. With ``cfg.sampling == "onchip"`` the
     rollout datapath is the sampled graph (:func:`hw.kernel.sampling.trace_sampled_stage`) and the
-    stage and pipeline modules are the on-chip ones (``..._onchip_..._p<P>``: they hold P).
+    stage and pipeline modules are the on-chip ones (``..._onchip_..._p<P>``: they hold P). With
+    ``cfg.averaging == "onchip"`` the array holds an averaging unit (module
+    ``mppi_averager_h<H>_u<nu>_n<NMAX>``), spatial at ``latencies`` (the :mod:`hw.fp` defaults when
+    ``None``) also in a folded array.
 
     Folded (``cfg.fold`` a :class:`hw.config.Fold`): both datapaths are
     :class:`~hw.dataflow.FoldedDatapath` on that budget, at one initiation interval (the larger of
@@ -143,6 +148,10 @@ def assemble_array(cfg, model, latencies=None, instance=inline, name=None):
         return Pipeline(stages, terminal, nx, nu, n_p, idx, S, R, onchip)
 
     pipes = [instance(f"{name}_pipeline_k{K}_s{S}_r{R}{suffix}", make_pipeline) for _ in range(cfg.pipelines)]
+    averager = averager_module = None
+    if cfg.averaging == "onchip":            # spatial, at the given (else default) latencies, even when folded
+        averager = Averager(cfg.horizon, nu, cfg.max_rollouts, latencies, core_factory=core)
+        averager_module = instance(f"mppi_averager_h{cfg.horizon}_u{nu}_n{cfg.max_rollouts}", lambda: averager)
     loop = loop_cycles(rollout_dp.latency, ii)
-    array = RolloutArray(cfg, pipes, nx, nu, n_p, loop, R, settle, ii)
-    return AssembledArray(array, rollout_dp.latency, terminal_dp.latency, loop, R, settle, ii)
+    array = RolloutArray(cfg, pipes, nx, nu, n_p, loop, R, settle, ii, averager_module)
+    return AssembledArray(array, rollout_dp.latency, terminal_dp.latency, loop, R, settle, ii, averager)

@@ -20,7 +20,30 @@ from .array import RolloutArray
 from .assemble import assemble_array
 from .timing import ArrayTiming
 
-__all__ = ["ArrayDesign", "build_array", "write_array"]
+__all__ = ["ArrayDesign", "MppiCycles", "build_array", "write_array", "ARBITER_CYCLES"]
+
+#: Cycles from a cost entering its pipeline's FIFO to its transfer from the arbiter's output register,
+#: when the arbiter is free and ``o_cost`` ready (the FIFO's read, the registered output slot).
+ARBITER_CYCLES = 2
+
+
+@dataclass(frozen=True)
+class MppiCycles:
+    """Cycles of one MPPI iteration on an averaging array (:meth:`ArrayDesign.mppi_cycles`)."""
+
+    rollouts: int                 # start to the N-th cost at the averaging unit
+    averaging: int                # the unit's start to its done
+    results: int                  # the result words on o_cost, one per cycle
+
+    @property
+    def total(self):
+        """Start to the last result word."""
+        return self.rollouts + self.averaging + self.results
+
+    @property
+    def averaging_share(self):
+        """Averaging and result words over the rollouts (the issue's "averaging adds" figure)."""
+        return (self.averaging + self.results) / self.rollouts
 
 
 @dataclass
@@ -42,6 +65,9 @@ class ArrayDesign:
     ii: int = 1                   # cycles between input sets of every datapath (1: spatial)
     sampling_addr: int = 0        # on-chip sampling: register address of the first sampling word
     n_sampling: int = 0           # on-chip sampling: sampling words (0: host sampling)
+    averager: object = None       # on-chip averaging: the :class:`hw.mppi.averager.Averager` (for its cycles)
+    averaging_addr: int = 0       # on-chip averaging: register address of AVG_ENABLE
+    n_results: int = 0            # on-chip averaging: result words per averaged batch (H * nu + 4)
 
     @property
     def timing(self):
@@ -55,18 +81,45 @@ class ArrayDesign:
         cycles for the phase, included; a start right after a write of p up to ``settle_cycles``)."""
         return self.timing.batch_cycles(n)
 
+    def mppi_cycles(self, n):
+        """On-chip averaging: :class:`MppiCycles` of a batch of ``n`` rollouts averaged on chip, from the
+        accepted ``start`` to the transfer of the last result word, with ``o_cost`` always ready.
+
+        ``rollouts``: start to the N-th cost leaving the arbiter (the static schedule,
+        :meth:`batch_cycles`, at most, plus :data:`ARBITER_CYCLES` through the cost FIFO and the
+        arbiter's output register, and one cycle per cost of the pipelines that finish together);
+        ``averaging``: :meth:`hw.mppi.averager.Averager.cycles` (start to done; a batch without a
+        finite cost takes n + 4); ``results``: the H * nu + 4 words, one per cycle.
+        """
+        if self.averager is None:
+            raise ValueError(f"{self.top} has no averaging unit (averaging {self.cfg.averaging!r}); "
+                             "mppi_cycles needs ArrayConfig(averaging='onchip')")
+        rollouts = self.batch_cycles(n) + ARBITER_CYCLES + (min(n, self.cfg.pipelines) - 1)
+        return MppiCycles(rollouts, self.averager.cycles(n), self.n_results)
+
     def bytes_per_batch(self, n):
         """Bytes the host sends the chip for a batch of ``n`` (32-bit register writes and input beats of
-        H x nu float32): N, x0, p, then n beats; on-chip sampling: the sampling words and one beat."""
+        H x nu float32): N, x0, p, then n beats; on-chip sampling: the sampling words and one beat
+        (on-chip averaging: and the three averaging words)."""
         beat = 4 * self.cfg.horizon * self.array.nu
         if self.n_sampling:
-            return 4 * (self.n_addr + 1 + self.n_sampling) + beat
+            return 4 * (self.n_addr + 1 + self.n_sampling + self.n_averaging) + beat
         return 4 * (self.n_addr + 1) + n * beat
+
+    @property
+    def n_averaging(self):
+        """Averaging registers (3 with on-chip averaging, else 0)."""
+        return self.array.n_averaging
+
+    def bytes_from_chip(self, n, averaged=True):
+        """Bytes the chip sends back for a batch of ``n`` on the native bus (48-bit index + word beats,
+        counted as 8 bytes, as on AXI): the result words when ``averaged`` (on-chip averaging), else n costs."""
+        return 8 * (self.n_results if averaged and self.averager is not None else n)
 
     def load_cycles(self, n):
         """Host cycles to load a batch: the register writes and one input beat per rollout (on-chip
-        sampling: the sampling words too, and one beat, the nominal)."""
-        return self.n_addr + 1 + (self.n_sampling + 1 if self.n_sampling else n)
+        sampling: the sampling words (and averaging words) too, and one beat, the nominal)."""
+        return self.n_addr + 1 + (self.n_sampling + self.n_averaging + 1 if self.n_sampling else n)
 
 
 def build_array(cfg, latencies=None):
@@ -81,7 +134,8 @@ def build_array(cfg, latencies=None):
     lib.emit_top(AxiTop(lib.instance(top, None), regmap, built.array.n_addr), axi_top)
     return ArrayDesign(cfg, top, lib, built.array, built.rollout_latency, built.terminal_latency, built.loop_cycles,
                        built.rollouts_per_pipeline, built.array.n_addr, built.settle_cycles, axi_top, regmap, built.ii,
-                       built.array.sampling_addr, built.array.n_sampling)
+                       built.array.sampling_addr, built.array.n_sampling, built.averager, built.array.averaging_addr,
+                       built.array.n_results)
 
 
 def write_array(cfg, out_dir, latencies=None):

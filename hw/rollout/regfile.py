@@ -8,6 +8,10 @@ Address map of ``cfg_addr`` (8 bits; one float32 or integer word per address):
 ``nx+np`` (``n_addr``) N, the batch size (unsigned integer)
 ``n_addr+1 ..``        on-chip sampling only (``n_sampling`` words): seed, batch (uint32), sigma[c],
                        u_min[c], u_max[c] (float32 bits), see :func:`hw.kernel.sampling.sampling_register_names`
+then                   on-chip averaging only (``n_averaging`` = 3 words, right after the sampling
+                       words): AVG_ENABLE (bit 0: 1 = this batch is averaged on chip, u* comes out
+                       instead of the costs), AVG_MODE (float32 :data:`hw.mppi.weights.MODE_NORMALIZED`
+                       or ``MODE_LAMBDA``), AVG_TEMPERATURE (float32 h or lambda); see :mod:`.array`
 =====================  =============================================
 
 Other addresses are ignored. A write lands on the clock edge; while ``lock`` is high (the array is
@@ -32,11 +36,12 @@ __all__ = ["RegisterFile", "ADDR_BITS", "check_address_bits"]
 ADDR_BITS = 8
 
 
-def check_address_bits(nx, n_params, n_sampling=0):
-    """Raise ``ValueError`` if the nx + n_params + 1 (+ n_sampling) registers do not fit ``cfg_addr``."""
-    registers = nx + n_params + 1 + n_sampling
+def check_address_bits(nx, n_params, n_sampling=0, n_averaging=0):
+    """Raise ``ValueError`` if the nx + n_params + 1 (+ n_sampling + n_averaging) registers do not fit ``cfg_addr``."""
+    registers = nx + n_params + 1 + n_sampling + n_averaging
     if registers > 2 ** ADDR_BITS:
         extra = f", sampling: {n_sampling}" if n_sampling else ""
+        extra += f", averaging: {n_averaging}" if n_averaging else ""
         raise ValueError(f"{registers} registers (x0: {nx}, p: {n_params}, N: 1{extra}) do not fit the "
                          f"{ADDR_BITS}-bit cfg_addr, which addresses {2 ** ADDR_BITS}")
 
@@ -50,6 +55,7 @@ class RegisterFile(wiring.Component):
     max_rollouts : NMAX, the largest N accepted.
     settle_cycles : int, cycles ``settled`` stays low after a write of p.
     n_sampling : int, sampling words after N (0: host sampling, no such registers).
+    n_averaging : int, averaging words after the sampling words (0: host averaging, no such registers).
 
     Attributes
     ----------
@@ -60,17 +66,20 @@ class RegisterFile(wiring.Component):
     refused : Out(1), a write is ignored this cycle because of ``lock``.
     settled : Out(1), p has been stable for ``settle_cycles`` cycles.
     sampling : Out(ArrayLayout(32, n_sampling)), the sampling words (only when ``n_sampling`` > 0).
+    averaging : Out(ArrayLayout(32, n_averaging)), the averaging words (only when ``n_averaging`` > 0;
+        writing them does not unsettle the parameters: the averaging unit waits for its own).
     n_addr : int, the address of N.
     """
 
-    def __init__(self, nx, n_params, max_rollouts, settle_cycles=0, n_sampling=0):
-        check_address_bits(nx, n_params, n_sampling)
+    def __init__(self, nx, n_params, max_rollouts, settle_cycles=0, n_sampling=0, n_averaging=0):
+        check_address_bits(nx, n_params, n_sampling, n_averaging)
         if isinstance(settle_cycles, bool) or not isinstance(settle_cycles, int) or settle_cycles < 0:
             raise ValueError(f"settle_cycles must be a non-negative integer, not {settle_cycles!r}")
         self.nx, self.n_params, self.max_rollouts = nx, n_params, max_rollouts
         self.settle_cycles = settle_cycles
         self.n_addr = nx + n_params
         self.n_sampling = n_sampling
+        self.n_averaging = n_averaging
         members = {
             "cfg_we": In(1), "cfg_addr": In(ADDR_BITS), "cfg_data": In(32), "lock": In(1),
             "params": Out(Params(nx, n_params)), "n": Out(range(max_rollouts + 1)),
@@ -78,6 +87,8 @@ class RegisterFile(wiring.Component):
         }
         if n_sampling:
             members["sampling"] = Out(data.ArrayLayout(32, n_sampling))
+        if n_averaging:
+            members["averaging"] = Out(data.ArrayLayout(32, n_averaging))
         super().__init__(members)
 
     def elaborate(self, platform):
@@ -100,6 +111,9 @@ class RegisterFile(wiring.Component):
                 with m.If(self.cfg_addr == self.n_addr + 1 + k):
                     m.d.sync += self.sampling[k].eq(self.cfg_data)
                     m.d.comb += p_write.eq(1)
+            for k in range(self.n_averaging):
+                with m.If(self.cfg_addr == self.n_addr + 1 + self.n_sampling + k):
+                    m.d.sync += self.averaging[k].eq(self.cfg_data)
             with m.If(self.cfg_addr == self.n_addr):
                 ok = (self.cfg_data >= 1) & (self.cfg_data <= self.max_rollouts)
                 m.d.sync += self.n.eq(Mux(ok, self.cfg_data, 0))
