@@ -46,6 +46,17 @@ def test_small_array_lint_clean(model, fold, sampling, tmp_path):
     assert lint_and_report(files) == 0
 
 
+def test_averaging_array_lint_clean(tmp_path):
+    """An array with the averaging unit (its own module, its float cores as the other modules' are)."""
+    design = build_array(ArrayConfig(pipelines=2, horizon=4, stage_size=2, max_rollouts=8, model="double_integrator",
+                                     sampling="onchip", averaging="onchip"))
+    assert any(name.startswith("mppi_averager_") for name in design.library.texts)
+    files = design.library.write(tmp_path)
+    report = lint_modules(files, memory_limit_bytes=STUBBED_MEMORY_BYTES)
+    assert report.modules == list(design.library.texts)
+    assert report.count == 0, report.summary()
+
+
 CHILD = """module lint_child(clk, a, z);
   input clk;
   input [31:0] a;
