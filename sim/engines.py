@@ -6,7 +6,8 @@ configuration under ``build/``), starts the simulator once as a separate process
 socket, exactly as a host would talk to the accelerator over a bus. With ``bus="axi"`` the simulated
 top is the AXI shell (:mod:`hw.bus.top`) and :mod:`sim.axi_bridge_tb` drives it through
 cocotbext-axi. Same interface (:mod:`hw.engine_protocol`) and same bits as the golden engine; the RTL
-is built from the configuration's model and vehicle.
+is built from the configuration's model and vehicle. An array built with on-chip averaging also runs
+:meth:`RTLEngine.mppi_step`, the whole MPPI iteration on the chip, with the golden engine's bits.
 """
 
 import json

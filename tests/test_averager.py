@@ -20,13 +20,14 @@ SEED, BATCH = 7, 3
 
 
 def _batches(rng):
-    """(n, costs, weighting): N = 1, 9 with inf / NaN / equal costs (lambda), NMAX, and no finite cost."""
+    """(n, costs, weighting): N = 1, 9 with inf / NaN / equal costs (lambda), NMAX, no finite cost, and
+    N = 3 after them (partials 3 .. 7 hold the earlier batches' sums and must count as +0)."""
     special = rng.uniform(10, 30, 9).astype(np.float32)
     special[[1, 4]] = [np.inf, np.nan]
     special[5] = special[2]
     return [(1, rng.uniform(10, 30, 1).astype(np.float32), "normalized"), (9, special, "lambda"),
             (NMAX, rng.uniform(10, 30, NMAX).astype(np.float32), "normalized"),
-            (2, np.array([np.nan, np.inf], np.float32), "normalized")]
+            (2, np.array([np.nan, np.inf], np.float32), "normalized"), (3, rng.uniform(10, 30, 3).astype(np.float32), "normalized")]
 
 
 def test_bad_shape_refused():

@@ -76,9 +76,9 @@ def _check_rtl_against_golden(engine, cases, record_property, what):
             model = design.mppi_cycles(n)
             if want.finite == 0:
                 model = replace(model, averaging=n + 4)
-            # the bridge counts from the start edge to the first cycle done is seen: one more than the
-            # last transfer; a folded start waits 0 .. ii - 1 cycles for the phase (the model: ii - 1)
-            assert model.total + 1 - (ii - 1) <= engine.last_cycles <= model.total + 1, (n, engine.last_cycles, model)
+            # the bridge counts from the start cycle to the first cycle done is high, as the model; a
+            # folded start waits 0 .. ii - 1 cycles for the phase (the model: ii - 1)
+            assert model.total - (ii - 1) <= engine.last_cycles <= model.total, (n, engine.last_cycles, model)
         assert want.finite > 0 or np.array_equal(got.u_star.view(np.uint32), nom.view(np.uint32))
     record_property("vectors", (what, len(cases)))
 

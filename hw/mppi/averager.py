@@ -22,7 +22,9 @@ Passes after ``start`` (cycles at the default core latencies; N = ``n``, H = hor
    works; partials of i < 8 start at +0).
 4. **finish** (finish settle + H + finish latency + 3, then one cycle to raise ``done``): the weight
    sum's partials are static inputs of the finish datapath (tree sum, reciprocal); the eight
-   partials of each t stream through it and u*[t] lands in the output registers.
+   partials of each t stream through it and u*[t] lands in the output registers. A partial that no
+   rollout reached (q >= N, a batch of fewer than 8) enters as +0, as in the golden model, not as
+   what the memory holds from an earlier batch.
 
 :meth:`Averager.cycles` gives the total: at the default latencies 5,652 cycles for N = 200, H = 25
 (the accumulate pass alone is N H = 5,000: one lane draws one U_i[t] per cycle). The way to the
@@ -214,7 +216,8 @@ class Averager(wiring.Component):
         for q, (rd, wr) in enumerate(partials):
             with m.If(finishing):
                 m.d.comb += rd.addr.eq(fin_t)
-            m.d.comb += [fdp.acc[q * nu + c].eq(rd.data[32 * c:32 * c + 32]) for c in range(nu)]
+            # a partial no rollout of this batch reached (q >= n) is +0, not the last batch's value
+            m.d.comb += [fdp.acc[q * nu + c].eq(Mux(q < n, rd.data[32 * c:32 * c + 32], 0)) for c in range(nu)]
         m.d.comb += fdp.i_valid.eq(rd_valid & finishing)
         out_t = Signal(range(H + 1))
         u_star = Signal(data.ArrayLayout(32, H * nu))

@@ -83,18 +83,20 @@ class ArrayDesign:
 
     def mppi_cycles(self, n):
         """On-chip averaging: :class:`MppiCycles` of a batch of ``n`` rollouts averaged on chip, from the
-        accepted ``start`` to the transfer of the last result word, with ``o_cost`` always ready.
+        cycle ``start`` is accepted to the first cycle ``done`` is high (the cycle after the last result
+        word's transfer), with ``o_cost`` always ready; at most that for a folded array (its start
+        waits 0 .. ii - 1 cycles for the phase, counted as ii - 1).
 
-        ``rollouts``: start to the N-th cost leaving the arbiter (the static schedule,
-        :meth:`batch_cycles`, at most, plus :data:`ARBITER_CYCLES` through the cost FIFO and the
-        arbiter's output register, and one cycle per cost of the pipelines that finish together);
+        ``rollouts``: start to the N-th cost leaving the arbiter, which starts the unit
+        (:meth:`~.timing.ArrayTiming.drain_cycles`: the static schedule's arrivals, queued one per cycle
+        through the arbiter, :data:`ARBITER_CYCLES` behind the FIFO at the earliest);
         ``averaging``: :meth:`hw.mppi.averager.Averager.cycles` (start to done; a batch without a
         finite cost takes n + 4); ``results``: the H * nu + 4 words, one per cycle.
         """
         if self.averager is None:
             raise ValueError(f"{self.top} has no averaging unit (averaging {self.cfg.averaging!r}); "
                              "mppi_cycles needs ArrayConfig(averaging='onchip')")
-        rollouts = self.batch_cycles(n) + ARBITER_CYCLES + (min(n, self.cfg.pipelines) - 1)
+        rollouts = self.timing.drain_cycles(n, arbiter=ARBITER_CYCLES)
         return MppiCycles(rollouts, self.averager.cycles(n), self.n_results)
 
     def bytes_per_batch(self, n):

@@ -93,3 +93,26 @@ class ArrayTiming:
         last_feed = group * self.stage_size * L + (per_pipe - 1 - group * G) * self.ii
         return (self.settle_cycles + 1 + wait + last_feed + self.horizon * L + self.terminal_register
                 + self.terminal_latency)
+
+    def arrivals(self, n, wait=None):
+        """Cycle (after the accepted ``start``) at which each of ``n`` rollouts' costs enters its
+        pipeline's FIFO, ascending: local rollout j of every pipeline at the same cycle (the scheduler
+        feeds the pipelines together), so :meth:`batch_cycles` is the last of them."""
+        last = self.batch_cycles(n, wait)
+        L, G = self.loop_cycles, self.slots
+        per_pipe = -(-n // self.pipelines)
+
+        def feed(j):
+            group = j // G
+            return group * self.stage_size * L + (j - group * G) * self.ii
+        base = last - feed(per_pipe - 1)
+        return sorted(base + feed(i // self.pipelines) for i in range(n))
+
+    def drain_cycles(self, n, wait=None, arbiter=2):
+        """Cycles from the accepted ``start`` to the transfer of the ``n``-th cost on ``o_cost`` when it is
+        always ready: the arbiter takes one cost per cycle from the FIFOs (the lowest pipeline with one
+        first), ``arbiter`` cycles after it enters a FIFO at the earliest (the FIFO's read, the registered
+        output slot), so costs that arrive together queue: max over k of (k-th arrival + the n - 1 - k
+        costs behind it)."""
+        times = self.arrivals(n, wait)
+        return max(t + n - 1 - k for k, t in enumerate(times)) + arbiter
