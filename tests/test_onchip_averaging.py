@@ -87,14 +87,15 @@ def _check_rtl_against_golden(engine, cases, record_property, what):
 @pytest.mark.parametrize("cfg", [SHAPE_A, SHAPE_B, SHAPE_C], ids=["p1_h4_s2", "p2_h4_s4_folded", "p3_h2_s1"])
 def test_rtl_mppi_step_equals_golden(engines, cfg, record_property):
     """u*, J_min, J_max, weight sum and finite bit-equal to golden for N = 1, 2, NMAX, normalized and
-    lambda weights, a batch without a finite cost (x0 with a NaN: u* = the nominal); costs_sampled on
-    the same engine in between (AVG_ENABLE = 0) still gives the costs; the cycle model holds."""
+    lambda weights, a batch without a finite cost (x0 with a NaN: u* = the nominal), N = 3 after
+    NMAX (the partials 3 .. 7 no rollout reaches count as +0); costs_sampled on the same engine in
+    between (AVG_ENABLE = 0) still gives the costs; the cycle model holds."""
     engine = engines(cfg)
     bad_x0 = X0.copy()
     bad_x0[3] = np.nan
     nmax = cfg.max_rollouts
     cases = [(X0, 1, {}), (X0, 2, dict(weighting="lambda", lam=0.5)), (X0, nmax, {}),
-             (X0, nmax, dict(weighting="lambda", lam=2.0)), (X0, nmax, dict(h=5.0)), (bad_x0, 2, {})]
+             (X0, nmax, dict(weighting="lambda", lam=2.0)), (X0, nmax, dict(h=5.0)), (bad_x0, 2, {}), (X0, 3, {})]
     _check_rtl_against_golden(engine, cases[:3], record_property, f"mppi_step on {cfg.tag}")
     j = engine.costs_sampled(X0, nominal(cfg.horizon), SP, PARAMS, nmax).view(np.uint32)
     assert np.array_equal(j, GoldenEngine(cfg).costs_sampled(X0, nominal(cfg.horizon), SP, PARAMS, nmax).view(np.uint32))
