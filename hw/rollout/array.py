@@ -229,9 +229,9 @@ class RolloutArray(wiring.Component):
         waiting = Signal()                                    # the unit runs or its words are leaving
         k = Signal(range(len(results)))
         word = Signal(32)
-        with m.Switch(k):
+        with m.Switch(k):                                     # the last word as the default: a full case
             for number, value in enumerate(results):
-                with m.Case(number):
+                with (m.Case(number) if number < len(results) - 1 else m.Default()):
                     m.d.comb += word.eq(value)
         sending = waiting & avg.done
         sent = sending & out.ready
