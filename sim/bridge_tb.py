@@ -16,7 +16,8 @@ from multiprocessing.connection import Client
 
 import cocotb
 from cocotb.clock import Clock
-from cocotb.triggers import FallingEdge
+from cocotb.triggers import FallingEdge, First, RisingEdge, Timer
+from cocotb.utils import get_sim_time
 
 
 async def run_batch(dut, edge, msg):
@@ -49,6 +50,8 @@ async def run_batch(dut, edge, msg):
     index, cost, cycles = [], [], 1
     limit = msg["cycle_limit"]
     poke = msg.get("poke_while_busy")            # protocol test: start, a register write and an input
+    skip_idle = p_ready >= 1.0 and poke is None
+    t_start = get_sim_time(unit="ns") - 10
     while not done.value:                        # beat while busy, all of which the array must refuse
         if cycles == poke:
             dut.start.value = dut.cfg_we.value = u_valid.value = 1
@@ -59,6 +62,12 @@ async def run_batch(dut, edge, msg):
         if cycles > limit:
             return {"error_message": f"array not done {limit} cycles after start ({len(index)} of {n} costs)",
                     "index": index, "cost": cost, "cycles": cycles, "error": int(dut.error.value)}
+        if skip_idle and not valid.value:        # nothing to take: let the simulator run to the next
+            ready.value = 1                      # cost or done without a Python round trip per cycle
+            await First(RisingEdge(valid), RisingEdge(done), Timer(10 * (limit + 1 - cycles), unit="ns"))
+            await edge
+            cycles = round((get_sim_time(unit="ns") - t_start) / 10)
+            continue
         go = p_ready >= 1.0 or rng.random() < p_ready
         ready.value = int(go)
         if go and valid.value:
