@@ -22,7 +22,7 @@ from pathlib import Path
 from .ecp5 import NEXTPNR_BUCKET, RESOURCE_NAMES, get_device
 from .yosys import find_tool, run_bounded
 
-__all__ = ["nextpnr_binary", "nextpnr_version", "nextpnr_command", "run_nextpnr", "read_report",
+__all__ = ["ROUTERS", "check_router", "nextpnr_binary", "nextpnr_version", "nextpnr_command", "run_nextpnr", "read_report",
            "critical_path_summary", "failure_from_log", "NextpnrError"]
 
 _UTIL_LINE = re.compile(r"^Info:\s+(\w+):\s+(\d+)/\s*(\d+)\s+\d+%")
@@ -58,14 +58,28 @@ def nextpnr_version():
     return text.splitlines()[0] if text else binary
 
 
-def nextpnr_command(netlist, device, seed, freq_mhz, report="report.json", log="nextpnr.log"):
+#: nextpnr's routers: ``router1`` (its default; what every figure before ``--router`` used) and
+#: ``router2`` (negotiated congestion, far faster to converge on large, congested designs).
+ROUTERS = ("router1", "router2")
+
+
+def check_router(router):
+    """``router`` if it is one of :data:`ROUTERS`, else ``ValueError`` naming it."""
+    if router not in ROUTERS:
+        raise ValueError(f"unknown nextpnr router {router!r}; expected one of {', '.join(ROUTERS)}")
+    return router
+
+
+def nextpnr_command(netlist, device, seed, freq_mhz, report="report.json", log="nextpnr.log", router="router1"):
     """The nextpnr-ecp5 argument list (without the binary): out of context, a clock target, one seed.
 
-    ``--timing-allow-fail``: a clock below the target is a result to report, not an error.
+    ``--timing-allow-fail``: a clock below the target is a result to report, not an error. The
+    router is named only when it is not nextpnr's default, so earlier cache keys stay valid.
     """
     device = get_device(device)
+    chosen = [] if check_router(router) == "router1" else ["--router", router]
     return [*device.nextpnr_args(), "--json", str(netlist), "--out-of-context", "--freq", f"{freq_mhz:g}",
-            "--seed", str(seed), "--timing-allow-fail", "--threads", "1", "--report", report, "-q", "-l", log]
+            "--seed", str(seed), *chosen, "--timing-allow-fail", "--threads", "1", "--report", report, "-q", "-l", log]
 
 
 def failure_from_log(lines):
@@ -79,7 +93,7 @@ def failure_from_log(lines):
     return error, util
 
 
-def run_nextpnr(netlist, device, seed, freq_mhz, workdir, timeout_s=None):
+def run_nextpnr(netlist, device, seed, freq_mhz, workdir, timeout_s=None, router="router1"):
     """Place and route one netlist (a Yosys JSON file, copied into ``workdir``); return ``(report, wall seconds)``.
 
     Raises
@@ -92,7 +106,7 @@ def run_nextpnr(netlist, device, seed, freq_mhz, workdir, timeout_s=None):
     import time
     workdir = Path(workdir)
     shutil.copyfile(netlist, workdir / "netlist.json")  # YoWASP tools see only their working folder
-    cmd = [nextpnr_binary(), *nextpnr_command("netlist.json", device, seed, freq_mhz)]
+    cmd = [nextpnr_binary(), *nextpnr_command("netlist.json", device, seed, freq_mhz, router=router)]
     start = time.monotonic()
     try:
         proc = run_bounded(cmd, workdir, "nextpnr-ecp5", timeout_s)
