@@ -23,7 +23,7 @@ from hw.kernel.quadrotor import QuadrotorParams
 from .mppi import CostParams, MPPIConfig, ReferenceIntegrator, SAMPLING_MODES, WEIGHTINGS
 from .plant import PlantConfig
 
-__all__ = ["FIELDS", "Scenario", "load_scenario", "parse_overrides", "scenario_path", "SCENARIO_DIR"]
+__all__ = ["FIELDS", "field_default", "Scenario", "load_scenario", "parse_overrides", "scenario_path", "SCENARIO_DIR"]
 
 #: Where scenario names (``reach``, ``obstacle``) are looked up.
 SCENARIO_DIR = Path(__file__).resolve().parents[1] / "scenarios"
@@ -119,6 +119,13 @@ def _convert(key, value):
         if check == "nonneg" and not v >= 0:
             raise ValueError(f"scenario field {key!r} must be >= 0, not {value!r}")
     return tuple(items) if kind.startswith(("floats", "each")) else items[0]
+
+
+def field_default(key):
+    """The value a scenario gets for ``key`` when nothing sets it, as loaded (tuples of floats for
+    lists); ``None`` for a field without a default (required, or off like the obstacle)."""
+    default = FIELDS[key][1]
+    return None if default is None or default is _REQUIRED else _convert(key, default)
 
 
 def _number(key, value):

@@ -18,7 +18,7 @@ from host.cli import main
 from host.closed_loop import fly
 from host.engines import GoldenEngine
 from host.plant import Plant, PlantConfig, hover_state
-from host.scenario import load_scenario
+from host.scenario import FIELDS, load_scenario
 from host.sweep import expand_runs, open_client, parse_grid, run_campaign, write_summary
 from host.sweep.variants import KEEP_OUT_M, OBSTACLE_SCALE, OBSTACLE_SHIFT_M, TARGET_JITTER_M, draw_variant
 from hw.kernel.quadrotor import QuadrotorParams
@@ -136,6 +136,20 @@ def test_grid_values_parse_like_set_values():
     assert len(expand_runs(["reach"], [1, 2, 3], grid=grid)) == 2 * 2 * 2 * 3
     with pytest.raises(ValueError, match="rollouts given both in --grid and --set"):
         expand_runs(["reach"], [1], grid=grid, overrides={"rollouts": 10})
+
+
+def test_run_ids_survive_a_field_added_with_its_default(monkeypatch):
+    ids = lambda **over: [r.run_id for r in expand_runs(["reach", "obstacle"], [1, 2], overrides=over)]
+    plain = ids()
+    assert len(set(plain)) == 4
+    # a field added after a campaign, whose default flies as before, keeps the campaign's ids ...
+    monkeypatch.setitem(FIELDS, "integral.leak", ("float", 0.0, "nonneg", "a field added later"))
+    assert load_scenario("reach").values["integral.leak"] == 0.0
+    assert ids() == plain
+    # ... and any other value of it gives new ones; the seed stays out of the cell
+    assert not set(ids(**{"integral.leak": 0.5})) & set(plain)
+    assert not set(ids(h=21.0)) & set(plain)
+    assert len({r.run_id.split("-")[-1] for r in expand_runs(["reach"], [1, 2, 3])}) == 1
 
 
 @pytest.mark.parametrize("argv, message", [

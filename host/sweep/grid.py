@@ -2,9 +2,11 @@
 
 Every run is resolved here, on the client, before any worker starts: the scenario is loaded with the
 run's overrides and validated, the randomized variant drawn, so an unknown key or a bad value fails
-at once and names itself. A run's identity is a hash of what it flies (the resolved scenario values,
-the variant, the engine): the same command run again finds the same ids and skips finished runs,
-and a changed scenario file gives new ids rather than mixing old results in.
+at once and names itself. A run's identity is a hash of what it flies (the resolved scenario values
+that differ from their defaults, the variant, the engine): the same command run again finds the same
+ids and skips finished runs, and a changed scenario file gives new ids rather than mixing old results
+in. Values at their default are left out so that a field added later, whose default flies as before,
+keeps the ids (and the results) of the campaigns flown before it.
 """
 
 import hashlib
@@ -12,7 +14,7 @@ import itertools
 import json
 from dataclasses import dataclass
 
-from host.scenario import FIELDS, Scenario, load_scenario, parse_overrides
+from host.scenario import FIELDS, Scenario, field_default, load_scenario, parse_overrides
 
 from .variants import RANDOMIZABLE, draw_variant
 
@@ -144,7 +146,8 @@ def expand_runs(scenarios, seeds, grid=None, overrides=None, randomize=(), engin
                 base = load_scenario(name, seeded)
                 variant = draw_variant(base, randomize, seed)
                 scenario = load_scenario(name, {**seeded, **variant}) if variant else base
-                unseeded = {k: v for k, v in base.values.items() if k not in SEED_KEYS}
+                unseeded = {k: v for k, v in base.values.items()
+                            if k not in SEED_KEYS and v != field_default(k)}
                 cell_id = _digest({"values": unseeded, "randomize": randomize, "engine": engine})
                 if cell is None:
                     cell = {"scenario": base.name, "engine": engine, "randomize": list(randomize),
