@@ -79,8 +79,10 @@ class Flight:
     ----------
     t_s : (K+1,) measurement instants t_k.   states : (K+1, 13) plant state at t_k (float64).
     commands : (K, 4) command computed at t_k (applied from t_k + latency).   command_t_s : (K,).
-    j_stats : (K, 3) min, max, mean of the finite costs of each batch (NaN where none).
-    nonfinite : (K,) non-finite costs per batch.   effective_samples : (K,).
+    j_stats : (K, 3) min, max, mean of the finite costs of each batch (NaN where none; the mean is NaN
+        throughout with on-chip averaging, which reports only the extrema).
+    nonfinite : (K,) non-finite costs per batch.   effective_samples : (K,) (NaN with on-chip averaging:
+        the weights stay on the chip; ``mean_effective_samples`` is then ``None``).
     fine_t_s, fine_positions : (M+1,), (M+1, 3) position after every plant sub-step (collision check).
     initial_command : (4,) the hover input applied before the first command and taken as u_{-1}.
     vehicle : the vehicle flown (the engine's ``cfg.vehicle``): model, controller and plant.
@@ -239,7 +241,8 @@ def flight_metrics(scenario, flight, engine_name, vehicle=None):
         clearance = float(box_clearance(flight.fine_positions, *scenario.obstacle, vehicle.radius_m).min())
     return {
         "scenario": scenario.name, "engine": engine_name, "N": scenario["rollouts"], "H": scenario["horizon"],
-        "sampling": scenario["sampling"], "weighting": scenario["weighting"], "seed": scenario["seed"],
+        "sampling": scenario["sampling"], "weighting": scenario["weighting"], "averaging": scenario["averaging"],
+        "seed": scenario["seed"],
         "control_period_s": scenario["timing.control_period_s"],
         "compute_latency_s": scenario["timing.compute_latency_s"], "duration_s": float(flight.t_s[-1]),
         "final_error_m": float(error[-1]), "settle_time_s": settle_time(flight.t_s, error),

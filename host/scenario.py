@@ -12,6 +12,7 @@ The cube-inflated cost box contains the sphere-inflated collision region, so a r
 finds clear of the box never collides.
 """
 
+import dataclasses
 import math
 import tomllib
 from dataclasses import dataclass
@@ -19,14 +20,17 @@ from pathlib import Path
 
 from hw.config import SAMPLING_SOURCES, ArrayConfig
 from hw.kernel.quadrotor import QuadrotorParams
+from hw.mppi.weights import WEIGHTINGS as CHIP_WEIGHTINGS
 
-from .mppi import CostParams, MPPIConfig, ReferenceIntegrator, SAMPLING_MODES, WEIGHTINGS
+from .mppi import AVERAGING_MODES, CostParams, MPPIConfig, ReferenceIntegrator, SAMPLING_MODES, WEIGHTINGS
 from .plant import PlantConfig
 
 __all__ = ["FIELDS", "Scenario", "load_scenario", "parse_overrides", "scenario_path", "SCENARIO_DIR"]
 
 #: Where scenario names (``reach``, ``obstacle``) are looked up.
 SCENARIO_DIR = Path(__file__).resolve().parents[1] / "scenarios"
+#: ArrayConfig's fields: ``averaging`` is passed on only once the array has it (on-chip averaging RTL).
+_ARRAY_FIELDS = {f.name for f in dataclasses.fields(ArrayConfig)}
 _REQUIRED = object()
 
 #: key -> (kind, default, check, meaning). kind: "float", "int", "str", "floatsN" (a list of N numbers)
@@ -45,6 +49,9 @@ FIELDS = {
     "sampling": ("str", "standard", SAMPLING_MODES, "nominal of the samples (see host.mppi.sampling)"),
     "sampling_source": ("str", "host", SAMPLING_SOURCES, "who draws the inputs: host (numpy) or onchip "
                         "(the stages; the host sends the nominal, see host.mppi.onchip)"),
+    "averaging": ("str", "host", AVERAGING_MODES, "who weights the costs and averages u*: host (float64) or "
+                  "onchip (the chip's mppi_step, float32; needs sampling_source = onchip and weighting "
+                  "normalized or lambda)"),
     "sampling_correlation": ("float", 0.0, "nonneg", "AR(1) correlation of the sampling noise along the horizon, < 1 (0: white)"),
     "weighting": ("str", "normalized", WEIGHTINGS, "rollout weights (see host.mppi.weights)"),
     "h": ("float", 20.0, "pos", "sharpness of the normalized weights"),
@@ -198,7 +205,7 @@ class Scenario:
         return MPPIConfig(rollouts=self["rollouts"], horizon=self["horizon"], sigma=self["sigma"],
                           sampling=self["sampling"], weighting=self["weighting"], h=self["h"],
                           lam=self["lambda"], seed=self["seed"], sampling_source=self["sampling_source"],
-                          correlation=self["sampling_correlation"])
+                          correlation=self["sampling_correlation"], averaging=self["averaging"])
 
     def reference_integrator(self):
         """:class:`ReferenceIntegrator` of the ``integral.*`` fields (gain 0: the reference stays the target)."""
@@ -208,10 +215,11 @@ class Scenario:
 
     def array_config(self, model="quadrotor"):
         """The RTL array this scenario needs: H = horizon, NMAX = rollouts, P and S from ``array.*``,
-        sampling from ``sampling_source``."""
+        sampling from ``sampling_source``, averaging from ``averaging`` (where ArrayConfig has that field)."""
+        extra = {"averaging": self["averaging"]} if "averaging" in _ARRAY_FIELDS else {}
         return ArrayConfig(pipelines=self["array.pipelines"], horizon=self["horizon"],
                            stage_size=self["array.stage_size"], max_rollouts=self["rollouts"], model=model,
-                           sampling=self["sampling_source"])
+                           sampling=self["sampling_source"], **extra)
 
     def plant_config(self):
         return PlantConfig(substep_s=self["plant.substep_s"], mass_scale=self["plant.mass_scale"],
@@ -251,6 +259,12 @@ def _build(raw, overrides, default_name):
 
 def _check_together(v):
     """Checks across fields (and the bounds a kind alone cannot say)."""
+    if v["averaging"] == "onchip" and v["sampling_source"] != "onchip":
+        raise ValueError(f"scenario field 'averaging' = 'onchip' needs 'sampling_source' = 'onchip', not "
+                         f"{v['sampling_source']!r}: the chip averages the inputs it drew itself")
+    if v["averaging"] == "onchip" and v["weighting"] not in CHIP_WEIGHTINGS:
+        raise ValueError(f"scenario field 'weighting' = {v['weighting']!r} is host-only; 'averaging' = 'onchip' "
+                         f"has {', '.join(CHIP_WEIGHTINGS)} (or set averaging = host)")
     if not v["sampling_correlation"] < 1.0:
         raise ValueError(f"scenario field 'sampling_correlation' must be below 1, not {v['sampling_correlation']!r}")
     if (v["obstacle.lo"] is None) != (v["obstacle.hi"] is None):

@@ -76,7 +76,8 @@ def summary(metrics):
         return "never" if value is None else f"{value:.3f} {unit}"
     system = f" ({metrics['system']})" if "system" in metrics else ""
     lines = [f"{metrics['scenario']}{system}: engine {metrics['engine']}, N = {metrics['N']}, H = {metrics['H']}, "
-             f"{metrics['sampling']} sampling, {metrics['weighting']} weights",
+             f"{metrics['sampling']} sampling, {metrics['weighting']} weights"
+             + (f", averaged {metrics['averaging']}" if "averaging" in metrics else ""),
              f"  final error {metrics['final_error_m']:.4f} m, settled (< 5 cm) from {fmt(metrics['settle_time_s'], 's')}, "
              f"RMS error over the last 5 s {metrics['rms_error_last5s_m']:.4f} m"]
     if metrics["min_clearance_m"] is not None:

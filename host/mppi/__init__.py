@@ -1,6 +1,6 @@
 """Host-side MPPI: cost parameters, sampling, weighting and averaging; engine-agnostic."""
 
-from .controller import MPPIConfig, MPPIController, StepInfo
+from .controller import AVERAGING_MODES, MPPIConfig, MPPIController, StepInfo
 from .cost_params import CostParams, NO_BOX
 from .guide import detour_reference, segment_hits_box
 from .integral import ReferenceIntegrator
@@ -8,6 +8,6 @@ from .onchip import SamplingParams, onchip_inputs
 from .sampling import SAMPLING_MODES, nominal_sequence, sample_inputs
 from .weights import WEIGHTINGS, rollout_weights, weighted_sequence
 
-__all__ = ["CostParams", "NO_BOX", "MPPIConfig", "MPPIController", "StepInfo", "ReferenceIntegrator", "detour_reference",
+__all__ = ["AVERAGING_MODES", "CostParams", "NO_BOX", "MPPIConfig", "MPPIController", "StepInfo", "ReferenceIntegrator", "detour_reference",
            "segment_hits_box", "SamplingParams", "onchip_inputs", "SAMPLING_MODES",
            "nominal_sequence", "sample_inputs", "WEIGHTINGS", "rollout_weights", "weighted_sequence"]

@@ -6,6 +6,12 @@ float32, J (N,) float32) will do, the numpy golden model and the RTL simulation 
 controller computes after the engine is a deterministic function of the seed and the bits of J
 (numpy's own float64 arithmetic, no BLAS, no threads), so two engines that return identical J give
 byte-identical command sequences.
+
+With ``averaging="onchip"`` (on-chip sampling too) the engine does the whole MPPI iteration:
+``mppi_step(x0, nominal, sp, params, n, weighting=, h=, lam=) -> MppiResult`` (:mod:`hw.mppi.average`,
+float32 weights and u*); the controller sends x0, the nominal, the sampling parameters and n, and
+takes u* as it comes back. It never draws or regenerates the N x H inputs then; the command is a
+function of the bits of u*, so two engines that return identical u* fly byte-identical flights.
 """
 
 from dataclasses import dataclass
@@ -14,12 +20,17 @@ import numpy as np
 
 from hw.config import SAMPLING_SOURCES
 from hw.kernel.quadrotor import QuadrotorParams
+from hw.mppi.weights import WEIGHTINGS as CHIP_WEIGHTINGS, check_weighting
 
 from .onchip import SamplingParams, onchip_inputs
 from .sampling import SAMPLING_MODES, nominal_sequence, sample_inputs
 from .weights import WEIGHTINGS, rollout_weights, weighted_sequence
 
-__all__ = ["MPPIConfig", "MPPIController", "StepInfo"]
+__all__ = ["AVERAGING_MODES", "MPPIConfig", "MPPIController", "StepInfo"]
+
+#: Where the weights and the weighted average u* are computed: on the host (float64,
+#: :mod:`host.mppi.weights`) or on the chip (float32, :mod:`hw.mppi.average`, ``engine.mppi_step``).
+AVERAGING_MODES = ("host", "onchip")
 
 
 @dataclass(frozen=True)
@@ -41,6 +52,9 @@ class MPPIConfig:
         step's number; the controller recomputes U with :func:`onchip_inputs` for the average).
     correlation : AR(1) correlation of the host's sampling noise along the horizon, in [0, 1) (0: white;
         see :mod:`host.mppi.sampling`); on-chip sampling draws white noise only, so it must be 0 there.
+    averaging : ``"host"`` (the controller weights the costs and averages U in float64) or
+        ``"onchip"`` (the engine's ``mppi_step`` returns u*, float32; needs ``sampling_source =
+        "onchip"`` and a weighting the chip has, :data:`hw.mppi.weights.WEIGHTINGS`: not ``"median"``).
     """
 
     rollouts: int = 200
@@ -53,6 +67,7 @@ class MPPIConfig:
     seed: int = 0
     sampling_source: str = "host"
     correlation: float = 0.0
+    averaging: str = "host"
 
     def __post_init__(self):
         if self.sampling_source not in SAMPLING_SOURCES:
@@ -77,11 +92,25 @@ class MPPIConfig:
         if self.correlation and self.sampling_source == "onchip":
             raise ValueError(f"MPPIConfig correlation {self.correlation!r} needs host sampling: the on-chip "
                              "generator draws white noise only")
+        if self.averaging not in AVERAGING_MODES:
+            raise ValueError(f"MPPIConfig averaging {self.averaging!r} unknown; expected one of {AVERAGING_MODES}")
+        if self.averaging == "onchip":
+            if self.sampling_source != "onchip":
+                raise ValueError(f"MPPIConfig averaging 'onchip' needs sampling_source 'onchip', not "
+                                 f"{self.sampling_source!r}: the chip averages the inputs it drew itself")
+            if self.weighting not in CHIP_WEIGHTINGS:
+                raise ValueError(f"MPPIConfig weighting {self.weighting!r} is host-only; averaging 'onchip' has "
+                                 f"{', '.join(CHIP_WEIGHTINGS)} (or use averaging 'host')")
+            check_weighting(self.weighting, self.h, self.lam)        # h / lam also finite and > 0 in float32
 
 
 @dataclass(frozen=True)
 class StepInfo:
-    """What one control step produced. Cost statistics are over the finite costs (NaN if none)."""
+    """What one control step produced. Cost statistics are over the finite costs (NaN if none).
+
+    With on-chip averaging the chip reports j_min and j_max (float32) but no mean and no weights:
+    ``j_mean`` and ``effective_samples`` are NaN.
+    """
 
     command: np.ndarray        # (4,) float64, the input to apply now
     u_star: np.ndarray         # (H, 4) float64, the averaged sequence
@@ -126,6 +155,9 @@ class MPPIController:
         self.batch = 0
         if config.sampling_source == "onchip":       # checked now, not at the first step
             self.sampling_params(0)
+        if config.averaging == "onchip" and not callable(getattr(engine, "mppi_step", None)):
+            raise ValueError(f"MPPIConfig averaging 'onchip' needs an engine with mppi_step; "
+                             f"{type(engine).__name__} has none")
 
     def sample(self):
         """The next batch u_seq[N, H, 4] float32 (draws from the generator)."""
@@ -140,14 +172,47 @@ class MPPIController:
         return SamplingParams(seed=cfg.seed, batch=batch, sigma=cfg.sigma, u_min=tuple(self.u_min),
                               u_max=tuple(self.u_max))
 
+    def next_onchip_batch(self):
+        """``(nominal (H, 4) float32, sp)`` of the next on-chip batch; advances :attr:`batch`."""
+        nominal = nominal_sequence(self.config.sampling, self.u_current, self.u_star).astype(np.float32)
+        sp = self.sampling_params(self.batch)
+        self.batch += 1
+        return nominal, sp
+
     def sample_onchip(self, x0):
         """One on-chip sampled batch: ``(u_seq, costs)``, the engine's costs and the inputs it drew."""
         cfg = self.config
-        nominal = nominal_sequence(cfg.sampling, self.u_current, self.u_star).astype(np.float32)
-        sp = self.sampling_params(self.batch)
-        self.batch += 1
+        nominal, sp = self.next_onchip_batch()
         costs = self.engine.costs_sampled(x0, nominal, sp, self.cost_params, cfg.rollouts)
         return onchip_inputs(self.engine.cfg, sp, nominal, cfg.rollouts), costs
+
+    def step_onchip_average(self, x0):
+        """One control step with on-chip averaging: ``engine.mppi_step`` gives u*; returns :class:`StepInfo`.
+
+        The engine gets x0, the nominal, the sampling parameters and n; u* (float32) becomes the
+        sequence (float64) and u*[0] the command. ``finite == 0`` keeps the previous command and
+        sequence, as :meth:`update` does.
+        """
+        cfg = self.config
+        nominal, sp = self.next_onchip_batch()
+        res = self.engine.mppi_step(x0, nominal, sp, self.cost_params, cfg.rollouts, weighting=cfg.weighting,
+                                    h=cfg.h, lam=cfg.lam)
+        u_star = np.asarray(res.u_star)
+        if u_star.shape != nominal.shape or u_star.dtype != np.float32:
+            raise ValueError(f"engine returned u_star {u_star.dtype} {u_star.shape}; expected float32 {nominal.shape}")
+        finite = int(res.finite)
+        if not 0 <= finite <= cfg.rollouts:
+            raise ValueError(f"engine returned finite = {finite} for a batch of {cfg.rollouts}")
+        nonfinite = cfg.rollouts - finite
+        self.nonfinite_costs += nonfinite
+        nan = float("nan")
+        if finite == 0:
+            self.batches_without_finite_cost += 1
+            return StepInfo(self.u_current.copy(), self.u_star.copy(), nan, nan, nan, nonfinite, True, nan)
+        self.u_star = u_star.astype(np.float64)
+        self.u_current = self.u_star[0].copy()
+        return StepInfo(self.u_current.copy(), self.u_star.copy(), float(res.j_min), float(res.j_max), nan,
+                        nonfinite, False, nan)
 
     def update(self, u_seq, costs):
         """Fold one batch's costs into the controller state; returns :class:`StepInfo`."""
@@ -173,9 +238,12 @@ class MPPIController:
         """One control step from the measured state ``x0`` (cast to float32 (13,)); returns :class:`StepInfo`.
 
         A batch without any finite cost keeps the previous command and the previous sequence and is
-        counted in :attr:`batches_without_finite_cost`.
+        counted in :attr:`batches_without_finite_cost`. With ``averaging="onchip"`` see
+        :meth:`step_onchip_average`.
         """
         x0 = np.asarray(x0, dtype=np.float32)
+        if self.config.averaging == "onchip":
+            return self.step_onchip_average(x0)
         if self.config.sampling_source == "onchip":
             return self.update(*self.sample_onchip(x0))
         u_seq = self.sample()
