@@ -3,6 +3,7 @@ controller's step through ``engine.mppi_step`` (u* taken bit for bit, no inputs 
 without a finite cost, host averaging unchanged, and the bytes on the link per control step."""
 
 import json
+from dataclasses import fields
 
 import numpy as np
 import pytest
@@ -12,6 +13,7 @@ from host.closed_loop import flight_metrics, fly
 from host.engines import GoldenEngine
 from host.mppi import MPPIConfig, MPPIController, rollout_weights, weighted_sequence
 from host.scenario import load_scenario
+from hw.config import ArrayConfig
 from hw.mppi.average import MppiResult
 
 ONCHIP = {"sampling_source": "onchip", "averaging": "onchip"}
@@ -39,6 +41,8 @@ def test_bad_averaging_is_refused_naming_the_value():
         load_scenario("obstacle", ONCHIP)                   # the obstacle scenario weighs by the median
     scenario = load_scenario("reach", ONCHIP)
     assert load_scenario("reach")["averaging"] == "host" and scenario.mppi_config().averaging == "onchip"
+    if "averaging" in {f.name for f in fields(ArrayConfig)}:        # once the array has on-chip averaging
+        assert scenario.array_config().averaging == "onchip" and load_scenario("reach").array_config().averaging == "host"
 
     class CostsOnly:                                        # an engine without the whole MPPI iteration
         cfg = scenario.array_config()
@@ -161,3 +165,58 @@ def test_host_averaging_is_unchanged(source):
     for k, (u_seq, j) in enumerate(engine.batches):                 # the float64 host average, median weights
         assert np.array_equal(flights[0].commands[k], weighted_sequence(rollout_weights(j, "median", h=6.0), u_seq)[0])
     assert np.isfinite(flights[0].effective_samples).all() and np.isfinite(flights[0].j_stats).all()
+
+
+class ByteCounter:
+    """The golden engine, counting the bytes of what the controller hands it and gets back, by hand:
+    4 per register word (N, x0, params, sampling words, 2 weighting words, CTRL and STATUS), the input
+    arrays' own bytes, 8 per cost or u* result word (64-bit stream beats)."""
+
+    def __init__(self, cfg):
+        self.cfg, self.golden, self.sent, self.received = cfg, GoldenEngine(cfg), 0, 0
+
+    def _registers(self, x0, params, extra_words=0):
+        self.sent += 4 * (1 + x0.size + params.to_vector().size + extra_words + 2)
+
+    def costs(self, x0, u_seq, params):
+        self._registers(x0, params)
+        self.sent += u_seq.nbytes
+        j = self.golden.costs(x0, u_seq, params)
+        self.received += 8 * j.size
+        return j
+
+    def costs_sampled(self, x0, nominal, sp, params, n):
+        self._registers(x0, params, sp.words().size)
+        self.sent += nominal.nbytes
+        self.received += 8 * n
+        return self.golden.costs_sampled(x0, nominal, sp, params, n)
+
+    def mppi_step(self, x0, nominal, sp, params, n, **kwargs):
+        self._registers(x0, params, sp.words().size + 2)
+        self.sent += nominal.nbytes
+        res = self.golden.mppi_step(x0, nominal, sp, params, n, **kwargs)
+        self.received += 8 * (res.u_star.size + 4)
+        return res
+
+
+@pytest.mark.parametrize("n", [200, 2000])
+def test_link_bytes_per_step_match_what_the_controller_sends(n):
+    from host.link import LINK_MODES, link_bytes, link_mode
+    expected = {"host_sampling": (280 + 400 * n, 8 * n), "onchip_sampling": (736, 8 * n), "onchip_averaging": (744, 832)}
+    for source, averaging in (("host", "host"), ("onchip", "host"), ("onchip", "onchip")):
+        scenario = load_scenario("reach", {"rollouts": n, "sampling_source": source, "averaging": averaging})
+        mode = link_mode(source, averaging)
+        counter = ByteCounter(scenario.array_config())
+        controller = MPPIController(counter, scenario.cost_params(), scenario.mppi_config())
+        for _ in range(2):
+            controller.step(X0)
+        counted = link_bytes(scenario.array_config(), mode, n)
+        assert (counted.to_chip_total, counted.from_chip_total) == expected[mode]
+        assert (2 * counted.to_chip_total, 2 * counted.from_chip_total) == (counter.sent, counter.received), mode
+    assert max(link_bytes(scenario.array_config(), "onchip_averaging", n).to_chip_total,
+               link_bytes(scenario.array_config(), "onchip_averaging", n).from_chip_total) <= 1024
+    with pytest.raises(ValueError, match="link mode 'gpu' unknown"):
+        link_bytes(scenario.array_config(), "gpu", n)
+    with pytest.raises(ValueError, match=f"n = {n + 1} rollouts; the array takes 1 to {n}"):
+        link_bytes(scenario.array_config(), "host_sampling", n + 1)
+    assert len(LINK_MODES) == 3
