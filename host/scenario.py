@@ -20,7 +20,7 @@ from pathlib import Path
 
 from hw.config import SAMPLING_SOURCES, ArrayConfig
 from hw.kernel.quadrotor import QuadrotorParams
-from hw.mppi.weights import WEIGHTINGS as CHIP_WEIGHTINGS
+from hw.mppi.weights import WEIGHTINGS as CHIP_WEIGHTINGS, check_weighting
 
 from .mppi import AVERAGING_MODES, CostParams, MPPIConfig, ReferenceIntegrator, SAMPLING_MODES, WEIGHTINGS
 from .plant import PlantConfig
@@ -265,6 +265,12 @@ def _check_together(v):
     if v["averaging"] == "onchip" and v["weighting"] not in CHIP_WEIGHTINGS:
         raise ValueError(f"scenario field 'weighting' = {v['weighting']!r} is host-only; 'averaging' = 'onchip' "
                          f"has {', '.join(CHIP_WEIGHTINGS)} (or set averaging = host)")
+    if v["averaging"] == "onchip":
+        try:                                                # the chip's h / lambda are float32 numbers
+            check_weighting(v["weighting"], v["h"], v["lambda"])
+        except ValueError as error:
+            key = "h" if v["weighting"] == "normalized" else "lambda"
+            raise ValueError(f"scenario field {key!r}: {error}") from None
     if not v["sampling_correlation"] < 1.0:
         raise ValueError(f"scenario field 'sampling_correlation' must be below 1, not {v['sampling_correlation']!r}")
     if (v["obstacle.lo"] is None) != (v["obstacle.hi"] is None):

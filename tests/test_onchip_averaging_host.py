@@ -39,6 +39,8 @@ def test_bad_averaging_is_refused_naming_the_value():
         load_scenario("reach", {"averaging": "onchip"})
     with pytest.raises(ValueError, match="'weighting' = 'median' is host-only"):
         load_scenario("obstacle", ONCHIP)                   # the obstacle scenario weighs by the median
+    with pytest.raises(ValueError, match="scenario field 'lambda': .* not 1e-50"):
+        load_scenario("reach", {**ONCHIP, "weighting": "lambda", "lambda": 1e-50})
     scenario = load_scenario("reach", ONCHIP)
     assert load_scenario("reach")["averaging"] == "host" and scenario.mppi_config().averaging == "onchip"
     if "averaging" in {f.name for f in fields(ArrayConfig)}:        # once the array has on-chip averaging
