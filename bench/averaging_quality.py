@@ -9,7 +9,7 @@ which only the host has, so it is flown with the chip's weightings as well)::
     $S obstacle --set weighting=lambda --grid lambda=0.3,0.6,1.0 --grid averaging=host,onchip
     $S obstacle                                    # the scenario's own median weighting, host averaging
 
-then ``python bench/averaging_quality.py build/sweep_avg`` prints, per scenario, weighting and
+then ``python bench/averaging_quality.py build/sweep_avg`` (several folders make one table) prints, per scenario, weighting and
 averaging: success (the sweep's: no collision, final error <= 2 cm, settled within 5 cm by 5 s), the
 final error of every seed and its median, the settle time's median and maximum, the normalized input
 total variation and the least obstacle clearance; then, for every pair of runs that differ only in
@@ -25,13 +25,14 @@ from pathlib import Path
 
 def _weighting(scenario):
     w = scenario["weighting"]
-    return f"{w}, lambda {scenario['lambda']:g}" if w == "lambda" else f"{w}, h {scenario['h']:g}"
+    return f"lambda {scenario['lambda']:g}" if w == "lambda" else f"{w}, h {scenario['h']:g}"
 
 
-def rows(sweep_dir):
-    """(scenario, weighting, averaging) -> list of (seed, metrics, success), sorted by seed."""
+def rows(sweep_dirs):
+    """(scenario, weighting, averaging) -> list of (seed, metrics, success), sorted by seed, over the
+    runs of every folder in ``sweep_dirs``."""
     out = {}
-    for path in sorted(Path(sweep_dir, "runs").glob("*.json")):
+    for path in sorted(p for d in sweep_dirs for p in Path(d, "runs").glob("*.json")):
         run = json.loads(path.read_text())
         s = run["scenario"]
         key = (s["name"], _weighting(s), s.get("averaging", "host"))
@@ -43,11 +44,11 @@ def _settle(m):
     return float("inf") if m["settle_time_s"] is None else m["settle_time_s"]
 
 
-def table(sweep_dir):
+def table(sweep_dirs):
     lines = ["| scenario | weighting | averaging | success | final error per seed (cm) | median (cm) | "
              "settle median / max (s) | input TV normalized median | least clearance (cm) |",
              "|---|---|---|---|---|---|---|---|---|"]
-    data = rows(sweep_dir)
+    data = rows(sweep_dirs)
     for (scenario, weighting, averaging), runs in data.items():
         metrics = [m for _, m, _ in runs]
         errors = [100 * m["final_error_m"] for m in metrics]
@@ -75,15 +76,13 @@ def table(sweep_dir):
 
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("sweep_dir", type=Path, nargs="+", help="the --out folder(s) of the sweeps")
+    parser.add_argument("sweep_dir", type=Path, nargs="+", help="the --out folder(s) of the sweeps, one table")
     args = parser.parse_args(argv)
     for sweep_dir in args.sweep_dir:
         if not (sweep_dir / "runs").is_dir():
             print(f"{sweep_dir}/runs not found: run the sweep first (see --help)", file=sys.stderr)
             return 2
-    for sweep_dir in args.sweep_dir:
-        print(f"{sweep_dir}:\n")
-        print("\n".join(table(sweep_dir)) + "\n")
+    print("\n".join(table(args.sweep_dir)))
     return 0
 
 
