@@ -127,7 +127,8 @@ class MPPIController:
 
     Parameters
     ----------
-    engine : rollout engine (``costs(x0, u_seq, params)``).
+    engine : rollout engine (``costs(x0, u_seq, params)``; ``costs_sampled`` with on-chip sampling,
+        ``mppi_step`` with on-chip averaging).
     cost_params : :class:`host.mppi.CostParams` written to the engine with every batch.
     config : :class:`MPPIConfig`.
     vehicle : :class:`QuadrotorParams`, for the actuator limits and the initial (hover) input.
