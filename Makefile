@@ -5,7 +5,7 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 PYTEST_ARGS ?=
 
-.PHONY: test demo verilog synth implement implement-folded area-throughput bench soak noise-stats mppi-math sweep iverilog clean
+.PHONY: test demo verilog synth implement implement-folded area-throughput bench soak noise-stats mppi-math averaging-quality sweep iverilog clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -103,6 +103,18 @@ noise-stats: $(STAMP)
 mppi-math: $(STAMP)
 	mkdir -p build/bench
 	$(BIN)/python bench/mppi_math_accuracy.py --json build/bench/mppi_math.json --synth
+
+## averaging-quality: host vs on-chip averaging in closed loop (golden, N = 200, on-chip sampling, seeds 1-5,
+## reach and obstacle under the chip's weightings, plus the obstacle's own median weighting; resumable),
+## then the side-by-side table and the bytes per control step (not in make test)
+AVG_SWEEP = nice -n 10 $(BIN)/mppi-accel sweep --out build/sweep_avg --seeds 5 --workers 1 --quiet --set sampling_source=onchip
+averaging-quality: $(STAMP)
+	$(AVG_SWEEP) reach --grid averaging=host,onchip
+	$(AVG_SWEEP) obstacle --set weighting=normalized --set h=20.0 --grid averaging=host,onchip
+	$(AVG_SWEEP) obstacle --set weighting=lambda --grid lambda=0.3,0.6,1.0 --grid averaging=host,onchip
+	$(AVG_SWEEP) obstacle
+	$(BIN)/python bench/averaging_quality.py build/sweep_avg
+	$(BIN)/python bench/link_bytes.py
 
 ## sweep: the Monte-Carlo campaign (docs/figures/sweep.sh; SEEDS=20 VSEEDS=3 WORKERS=1 by default, resumable)
 sweep: $(STAMP) iverilog

@@ -1,7 +1,8 @@
 """Control quality, host vs on-chip averaging: a table from sweeps over ``averaging`` (on-chip sampling).
 
-Run the campaign first (golden engine, N = 200, seeds 1-5; the obstacle scenario weighs by the median,
-which only the host has, so it is flown with the chip's weightings as well)::
+Run the campaign first (``make averaging-quality`` does all of this; golden engine, N = 200, seeds
+1-5; the obstacle scenario weighs by the median, which only the host has, so it is flown with the
+chip's weightings as well)::
 
     S="mppi-accel sweep --out build/sweep_avg --seeds 5 --workers 1 --set sampling_source=onchip"
     $S reach --grid averaging=host,onchip
