@@ -24,6 +24,11 @@ TIMESCALE = ("1ns", "1ps")
 # --hierarchical: modules marked /*verilator hier_block*/ (the datapaths, see hw.emit.ModuleLibrary)
 # are compiled once each; without it Verilator generates code per instance of every datapath.
 _VERILATOR_ARGS = ["-Wno-fatal", "--x-assign", "0", "--x-initial", "0", "--hierarchical"]
+# Icarus in Verilog-2005 mode, after cocotb's -g2012: Yosys's Verilog starts every ``always @*`` block
+# with a test of a register declared ``= 0``, so that the block runs once at time 0; in -g2012 mode
+# Icarus gives declaration initialisers no event, and a block whose inputs keep their initial values
+# (a multiplexer on registers that are all still at reset) stays X until one of them changes.
+_ICARUS_ARGS = ["-g2005"]
 # verilated.mk in the PyPI wheel leaves CFG_CXXFLAGS_PCH_I empty, which breaks multi-file builds;
 # cocotb runs make itself, so the fix travels in MAKEFLAGS (make reads variable definitions there).
 _MAKE_FIX = "CFG_CXXFLAGS_PCH_I=-include"
@@ -105,7 +110,7 @@ def build(simulator, sources, toplevel, build_dir, *, verbose=False):
         sources.insert(0, VerilatorControlFile(_public_top_file(build_dir, toplevel)))   # cocotb: top file last
     else:
         runner = get_runner(simulator)
-        build_args = []
+        build_args = list(_ICARUS_ARGS)
     with _locked(build_dir):
         runner.build(sources=sources, hdl_toplevel=toplevel, build_dir=build_dir,
                      build_args=build_args, timescale=TIMESCALE, waves=_waves(), always=False,
