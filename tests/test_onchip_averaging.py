@@ -141,11 +141,9 @@ def test_rtl_mppi_step_through_the_axi_top(record_property):
 
 
 @RTL
-@pytest.mark.xfail(strict=True, raises=RuntimeError, reason="Icarus: the averaging unit's weight-sum adder "
-                   "(ws_add) gives X for its first valid result, one cycle behind its o_valid, so u* and the "
-                   "weight sum come out X (Verilator, 2-state, matches golden); not found yet")
 def test_rtl_mppi_step_on_icarus(engines, record_property):
-    """The Icarus build of shape A (the closed loop's) should average the same bits (known to fail)."""
+    """The Icarus build of shape A (the closed loop's) averages the same bits (4-state: no X reaches a
+    result word; needs Icarus in -g2005 mode, sim.runner)."""
     engine = engines(SHAPE_A, "icarus")
     got = engine.mppi_step(X0, nominal(4), SP, PARAMS, 16, weighting="lambda", lam=1.0)
     assert bits(got) == bits(GoldenEngine(SHAPE_A).mppi_step(X0, nominal(4), SP, PARAMS, 16, weighting="lambda"))
