@@ -7,7 +7,8 @@ simulation): start to the N-th cost at the averaging unit, the unit's passes, th
 Bytes per control step each way, counted from the register map: host -> chip the register writes (N,
 x0, p, the sampling and averaging words, 4 bytes each) and the nominal beat (H x nu float32); chip ->
 host the result words (H x nu + 4), as 64-bit beats on AXI (``m_axis_cost``) and as the 48-bit
-(index, word) payload of the native ``o_cost``. ``--synth``: Yosys xcup LUT / FF / DSP of the
+(index, word) payload of the native ``o_cost``. On AXI two control writes more (CTRL = START | IRQ_EN,
+STATUS = DONE to clear), as :mod:`host.link` counts them. ``--synth``: Yosys xcup LUT / FF / DSP of the
 averaging unit (per module: its own logic once, each float core once x its count); ``--synth-array``
 also the array with and without the unit (long: the whole array per module).
 """
@@ -28,8 +29,10 @@ def traffic(design, n):
     regs = design.n_addr + 1 + design.n_sampling + design.n_averaging          # N, x0, p, sampling, averaging
     to_chip = 4 * regs + 4 * cfg.horizon * nu
     words = design.n_results
-    return {"native": (to_chip, words * (INDEX_BITS + 32) // 8), "axi": (to_chip, words * 8),
-            "host averaging, axi": (4 * (design.n_addr + 1 + design.n_sampling) + 4 * cfg.horizon * nu, n * 8)}
+    control = 2 * 4                                                               # CTRL, STATUS (AXI)
+    return {"native": (to_chip, words * (INDEX_BITS + 32) // 8), "axi": (to_chip + control, words * 8),
+            "host averaging, axi": (4 * (design.n_addr + 1 + design.n_sampling) + 4 * cfg.horizon * nu + control,
+                                    n * 8)}
 
 
 def synth_averager(design, out_dir):
