@@ -5,7 +5,8 @@ the controller sends and receives in each mode (:data:`LINK_MODES`):
 
 ``host_sampling``     N, x0, params, CTRL/STATUS; N input beats; N cost beats back.
 ``onchip_sampling``   N, x0, params, the sampling words, CTRL/STATUS; one beat (the nominal); N cost beats back.
-``onchip_averaging``  as ``onchip_sampling`` plus the weighting words (mode, temperature); u* back
+``onchip_averaging``  as ``onchip_sampling`` plus the averaging registers (AVG_ENABLE, AVG_MODE,
+                      AVG_TEMPERATURE, written every batch by the engine); u* back
                       (H x nu words and j_min, j_max, weight_sum, finite), no costs.
 
 Sizes: a register write is one 32-bit word (:data:`REGISTER_BYTES`, the address phase not counted);
@@ -21,7 +22,7 @@ from dataclasses import dataclass, fields, replace
 from hw.bus.regmap import RegisterMap
 from hw.kernel import get_model
 from hw.mppi.average import MppiResult
-from hw.mppi.weights import check_weighting
+from hw.rollout.array import AVERAGING_REGISTERS
 
 __all__ = ["LINK_MODES", "LinkBytes", "link_bytes", "link_mode", "REGISTER_BYTES", "STREAM_BEAT_BYTES",
            "CONTROL_WRITES", "WEIGHTING_WORDS", "RESULT_SCALARS"]
@@ -31,8 +32,9 @@ REGISTER_BYTES = 4
 STREAM_BEAT_BYTES = 8
 #: CTRL = START | IRQ_EN, then STATUS = DONE to clear it.
 CONTROL_WRITES = 2
-#: The weighting registers the host writes: :func:`hw.mppi.weights.check_weighting`'s (mode, temperature).
-WEIGHTING_WORDS = len(check_weighting("normalized", 1.0, 1.0))
+#: The averaging registers the engine writes every batch (:data:`hw.rollout.array.AVERAGING_REGISTERS`):
+#: AVG_ENABLE and :func:`hw.mppi.weights.check_weighting`'s (mode, temperature).
+WEIGHTING_WORDS = len(AVERAGING_REGISTERS)
 #: The result words after u*: j_min, j_max, weight_sum, finite (:class:`hw.mppi.average.MppiResult`
 #: without u_star and the costs, which stay on the chip).
 RESULT_SCALARS = len([f for f in fields(MppiResult) if f.name not in ("u_star", "costs")])

@@ -171,7 +171,7 @@ def test_host_averaging_is_unchanged(source):
 
 class ByteCounter:
     """The golden engine, counting the bytes of what the controller hands it and gets back, by hand:
-    4 per register word (N, x0, params, sampling words, 2 weighting words, CTRL and STATUS), the input
+    4 per register word (N, x0, params, sampling words, 3 averaging words, CTRL and STATUS), the input
     arrays' own bytes, 8 per cost or u* result word (64-bit stream beats)."""
 
     def __init__(self, cfg):
@@ -194,7 +194,7 @@ class ByteCounter:
         return self.golden.costs_sampled(x0, nominal, sp, params, n)
 
     def mppi_step(self, x0, nominal, sp, params, n, **kwargs):
-        self._registers(x0, params, sp.words().size + 2)
+        self._registers(x0, params, sp.words().size + 3)    # AVG_ENABLE, AVG_MODE, AVG_TEMPERATURE
         self.sent += nominal.nbytes
         res = self.golden.mppi_step(x0, nominal, sp, params, n, **kwargs)
         self.received += 8 * (res.u_star.size + 4)
@@ -204,7 +204,7 @@ class ByteCounter:
 @pytest.mark.parametrize("n", [200, 2000])
 def test_link_bytes_per_step_match_what_the_controller_sends(n):
     from host.link import LINK_MODES, link_bytes, link_mode
-    expected = {"host_sampling": (280 + 400 * n, 8 * n), "onchip_sampling": (736, 8 * n), "onchip_averaging": (744, 832)}
+    expected = {"host_sampling": (280 + 400 * n, 8 * n), "onchip_sampling": (736, 8 * n), "onchip_averaging": (748, 832)}
     for source, averaging in (("host", "host"), ("onchip", "host"), ("onchip", "onchip")):
         scenario = load_scenario("reach", {"rollouts": n, "sampling_source": source, "averaging": averaging})
         mode = link_mode(source, averaging)

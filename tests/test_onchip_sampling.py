@@ -212,22 +212,35 @@ def test_rtl_sampled_costs_equal_golden_on_two_shapes(onchip_engines, record_pro
     assert np.array_equal(j, costs[SHAPE_A, 4])
 
 
+ON_CHIP_AVERAGING = ["averaging=onchip", "weighting=lambda", "lambda=1.0"]   # the chip has no median weighting
+
+
 @RTL
-@pytest.mark.parametrize("simulator, steps", [("verilator", 30), ("icarus", 3)])
-def test_onchip_closed_loop_rtl_and_golden_fly_identically(onchip_engines, simulator, steps, record_property):
-    scenario = load_scenario("obstacle", parse_overrides(SMALL_ARRAY + [f"duration_s={steps * 0.02:.2f}"]))
+@pytest.mark.parametrize("simulator, steps, averaging", [("verilator", 30, "host"), ("verilator", 30, "onchip"),
+                                                         ("icarus", 3, "onchip")])
+def test_onchip_closed_loop_rtl_and_golden_fly_identically(onchip_engines, simulator, steps, averaging,
+                                                           record_property):
+    """On-chip sampling, the host averaging the reconstructed inputs (float64) or the chip averaging
+    (float32, u* read back): RTL and golden fly byte-identically, and differently from the other way."""
+    duration = [f"duration_s={steps * 0.02:.2f}"]
+    scenario = load_scenario("obstacle", parse_overrides(SMALL_ARRAY + duration +
+                                                         (ON_CHIP_AVERAGING if averaging == "onchip" else [])))
     cfg = scenario.array_config()
     assert replace(cfg, averaging="onchip") == SHAPE_A               # the RTL: the same array with the unit
     golden = fly(scenario, open_engine("golden", cfg), progress=False)
     rtl = fly(scenario, onchip_engines(SHAPE_A, simulator), progress=False)
-    host = fly(load_scenario("obstacle", parse_overrides(SMALL_ARRAY[:-1] + [f"duration_s={steps * 0.02:.2f}"])),
-               open_engine("golden", cfg), progress=False)
     assert golden.commands.shape == (steps, 4)
     assert golden.commands.tobytes() == rtl.commands.tobytes()
     assert golden.states.tobytes() == rtl.states.tobytes()
     assert golden.fine_positions.tobytes() == rtl.fine_positions.tobytes()
-    assert golden.commands.tobytes() != host.commands.tobytes()         # another sampler really ran
-    record_property("vectors", (f"on-chip sampled closed-loop steps on {simulator}", steps))
+    host_sampled = fly(load_scenario("obstacle", parse_overrides(SMALL_ARRAY[:-1] + duration)), open_engine("golden", cfg),
+                       progress=False)
+    assert golden.commands.tobytes() != host_sampled.commands.tobytes()         # another sampler really ran
+    if averaging == "onchip":                                                   # the chip's u* really steered
+        other = fly(load_scenario("obstacle", parse_overrides(SMALL_ARRAY + duration + ON_CHIP_AVERAGING[1:])),
+                    open_engine("golden", cfg), progress=False)
+        assert golden.commands.tobytes() != other.commands.tobytes()
+    record_property("vectors", (f"on-chip sampled closed-loop steps on {simulator}, {averaging} averaging", steps))
 
 
 @RTL
