@@ -20,6 +20,9 @@ from cocotb.clock import Clock
 from cocotb.triggers import FallingEdge, First, RisingEdge, Timer
 from cocotb.utils import get_sim_time
 
+#: Clock period (ns); cycle counts taken from simulation time divide by it.
+PERIOD_NS = 10
+
 
 async def run_batch(dut, edge, msg):
     n_addr, n = msg["n_addr"], msg["n"]
@@ -52,7 +55,7 @@ async def run_batch(dut, edge, msg):
     limit = msg["cycle_limit"]
     poke = msg.get("poke_while_busy")            # protocol test: start, a register write and an input
     skip_idle = p_ready >= 1.0 and poke is None
-    t_start = get_sim_time(unit="ns") - 10
+    t_start = get_sim_time(unit="ns") - PERIOD_NS      # the start cycle is cycle 1
     while not done.value:                        # beat while busy, all of which the array must refuse
         if cycles == poke:
             dut.start.value = dut.cfg_we.value = u_valid.value = 1
@@ -65,9 +68,9 @@ async def run_batch(dut, edge, msg):
                     "index": index, "cost": cost, "cycles": cycles, "error": int(dut.error.value)}
         if skip_idle and not valid.value:        # nothing to take: let the simulator run to the next
             ready.value = 1                      # cost or done without a Python round trip per cycle
-            await First(RisingEdge(valid), RisingEdge(done), Timer(10 * (limit + 1 - cycles), unit="ns"))
+            await First(RisingEdge(valid), RisingEdge(done), Timer(PERIOD_NS * (limit + 1 - cycles), unit="ns"))
             await edge
-            cycles = round((get_sim_time(unit="ns") - t_start) / 10)
+            cycles = round((get_sim_time(unit="ns") - t_start) / PERIOD_NS)
             continue
         go = p_ready >= 1.0 or rng.random() < p_ready
         ready.value = int(go)
@@ -85,7 +88,7 @@ async def run_batch(dut, edge, msg):
 @cocotb.test()
 async def serve(dut):
     conn = Client(os.environ["BRIDGE_ADDRESS"], family="AF_UNIX", authkey=os.environ["BRIDGE_AUTHKEY"].encode())
-    cocotb.start_soon(Clock(dut.clk, 10, unit="ns").start())
+    cocotb.start_soon(Clock(dut.clk, PERIOD_NS, unit="ns").start())
     edge = FallingEdge(dut.clk)
     for name in ("cfg_we", "cfg_addr", "cfg_data", "start", "i_u__valid", "i_u__payload", "o_cost__ready"):
         getattr(dut, name).value = 0
