@@ -12,7 +12,6 @@ The cube-inflated cost box contains the sphere-inflated collision region, so a r
 finds clear of the box never collides.
 """
 
-import dataclasses
 import math
 import tomllib
 from dataclasses import dataclass
@@ -29,8 +28,6 @@ __all__ = ["FIELDS", "field_default", "Scenario", "load_scenario", "parse_overri
 
 #: Where scenario names (``reach``, ``obstacle``) are looked up.
 SCENARIO_DIR = Path(__file__).resolve().parents[1] / "scenarios"
-#: ArrayConfig's fields: ``averaging`` is passed on only once the array has it (on-chip averaging RTL).
-_ARRAY_FIELDS = {f.name for f in dataclasses.fields(ArrayConfig)}
 _REQUIRED = object()
 
 #: key -> (kind, default, check, meaning). kind: "float", "int", "str", "floatsN" (a list of N numbers)
@@ -222,11 +219,10 @@ class Scenario:
 
     def array_config(self, model="quadrotor"):
         """The RTL array this scenario needs: H = horizon, NMAX = rollouts, P and S from ``array.*``,
-        sampling from ``sampling_source``, averaging from ``averaging`` (where ArrayConfig has that field)."""
-        extra = {"averaging": self["averaging"]} if "averaging" in _ARRAY_FIELDS else {}
+        sampling from ``sampling_source``, averaging from ``averaging``."""
         return ArrayConfig(pipelines=self["array.pipelines"], horizon=self["horizon"],
                            stage_size=self["array.stage_size"], max_rollouts=self["rollouts"], model=model,
-                           sampling=self["sampling_source"], **extra)
+                           sampling=self["sampling_source"], averaging=self["averaging"])
 
     def plant_config(self):
         return PlantConfig(substep_s=self["plant.substep_s"], mass_scale=self["plant.mass_scale"],

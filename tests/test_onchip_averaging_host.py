@@ -3,7 +3,6 @@ controller's step through ``engine.mppi_step`` (u* taken bit for bit, no inputs 
 without a finite cost, host averaging unchanged, and the bytes on the link per control step."""
 
 import json
-from dataclasses import fields
 
 import numpy as np
 import pytest
@@ -13,7 +12,6 @@ from host.closed_loop import flight_metrics, fly
 from host.engines import GoldenEngine
 from host.mppi import MPPIConfig, MPPIController, rollout_weights, weighted_sequence
 from host.scenario import load_scenario
-from hw.config import ArrayConfig
 from hw.mppi.average import MppiResult
 
 ONCHIP = {"sampling_source": "onchip", "averaging": "onchip"}
@@ -43,8 +41,7 @@ def test_bad_averaging_is_refused_naming_the_value():
         load_scenario("reach", {**ONCHIP, "weighting": "lambda", "lambda": 1e-50})
     scenario = load_scenario("reach", ONCHIP)
     assert load_scenario("reach")["averaging"] == "host" and scenario.mppi_config().averaging == "onchip"
-    if "averaging" in {f.name for f in fields(ArrayConfig)}:        # once the array has on-chip averaging
-        assert scenario.array_config().averaging == "onchip" and load_scenario("reach").array_config().averaging == "host"
+    assert scenario.array_config().averaging == "onchip" and load_scenario("reach").array_config().averaging == "host"
 
     class CostsOnly:                                        # an engine without the whole MPPI iteration
         cfg = scenario.array_config()
