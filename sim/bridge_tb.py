@@ -34,16 +34,15 @@ async def run_batch(dut, edge, msg):
         dut.cfg_data.value = value
         await edge
     dut.cfg_we.value = 0
-    u_valid, u_payload = dut.i_u__valid, dut.i_u__payload
-    for beat in msg["u"]:
+    u_valid, u_payload, u_ready = dut.i_u__valid, dut.i_u__payload, dut.i_u__ready
+    for beat in msg["u"] + msg.get("extra_u", []):     # extra: inputs beyond N, the array must refuse them
         u_valid.value = 1
         u_payload.value = beat
-        await edge
-    u_valid.value = 0
-    for extra in msg.get("extra_u", []):          # inputs beyond N: the array must refuse them
-        u_valid.value = 1
-        u_payload.value = extra
-        await edge
+        while True:                              # held until taken: ready (registered state, settled
+            taken = int(u_ready.value)           # half a cycle ago) is what the next rising edge sees
+            await edge
+            if taken:
+                break
     u_valid.value = 0
     dut.start.value = 1
     await edge

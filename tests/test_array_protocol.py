@@ -79,6 +79,15 @@ class Host:
         for port in (dut.cfg_we, dut.i_u.valid, dut.start):
             ctx.set(port, 0)
 
+    async def send(self, beat):
+        """Present one input beat until the array takes it: ``i_u.ready`` (registered state, so read
+        before the edge) is high on the beat's S-th cycle, or at once when the beat is dropped."""
+        while True:
+            ready = self.ctx.get(self.dut.i_u.ready)
+            await self.cycle(beat=beat)
+            if ready:
+                return
+
     async def write(self, addr, value, **kw):
         await self.cycle(we=1, addr=addr, data=value, **kw)
 
@@ -94,7 +103,7 @@ class Host:
         await self.announce(len(u) if n is None else n)
         await self.registers(x0, p)
         for row in u:
-            await self.cycle(beat=beat_word(row))
+            await self.send(beat_word(row))
 
     def get(self, name):
         return self.ctx.get(getattr(self.dut, name))
@@ -234,11 +243,11 @@ def test_start_before_all_inputs(bench):
         await host.announce(3)
         await host.registers(x0, p)
         for row in u[:2]:
-            await host.cycle(beat=beat_word(row))
+            await host.send(beat_word(row))
         await host.cycle(start=1)                      # 2 of 3 loaded: refused
         await host.cycle()
         assert host.get("error") == ERR_START and not host.get("busy") and not host.transfers
-        await host.cycle(beat=beat_word(u[2]))
+        await host.send(beat_word(u[2]))
         mark = len(host.transfers)
         await host.cycle(start=1)
         assert host.get("busy")
@@ -287,7 +296,7 @@ def test_invalid_n_refused(bench, n):
         await host.announce(n)
         await host.registers(x0, p)
         for row in u:
-            await host.cycle(beat=beat_word(row))
+            await host.send(beat_word(row))
         await host.cycle(start=1)
         for _ in range(3):
             await host.cycle()
@@ -306,7 +315,7 @@ def test_extra_inputs_dropped(bench):
 
     async def script(host):
         await host.load(x0, u, p)
-        await host.cycle(beat=beat_word(np.ones_like(u[0])))
+        await host.send(beat_word(np.ones_like(u[0])))
         assert host.get("error") == ERR_OVERFLOW
         mark = len(host.transfers)
         await host.cycle(start=1)
@@ -325,7 +334,7 @@ def test_reannounce_mid_load(bench):
     async def script(host):
         await host.announce(3)
         for row in junk:
-            await host.cycle(beat=beat_word(row))
+            await host.send(beat_word(row))
         costs, _ = await host.batch(x0, u, p)          # announces 3 again, then loads u
         check(costs, MODEL, x0, u, p)
         assert host.get("error") == 0

@@ -11,7 +11,8 @@ rollout index in [15:0], cost float32 bits in [63:32], ``tlast`` on the batch's 
 (level high while STATUS.DONE and CTRL.IRQ_EN are set; cleared by writing 1 to STATUS.DONE).
 
 Input back-pressure: ``s_axis_u_tready`` is high only while idle with fewer than N beats taken
-(and not in a cycle that writes a register to the array), so no beat is ever dropped; a beat whose
+(and not in a cycle that writes a register to the array), on the last of the S cycles the array
+writes a beat into its banks in, so no beat is ever dropped and one takes S cycles; a beat whose
 ``tlast`` differs from "this is beat N" sets STATUS.ERR_TLAST. A new batch needs N written again.
 With on-chip sampling the batch's input is one beat (the nominal, TLAST on it) and the sampling
 registers (SEED, BATCH, SIGMA_c, U_MIN_c, U_MAX_c) write through to the array's. With on-chip
@@ -176,10 +177,12 @@ class AxiTop(wiring.Component):
                 m.d.comb += [bus.rd_data.eq(0), bus.rd_resp.eq(DECERR)]
 
         # Input stream: back-pressure instead of the array's drop-and-flag; TLAST checked.
-        in_ok = Signal()
-        m.d.comb += [self.s_axis_u_tready.eq(~busy & (u_count < beats) & ~cfg_we & ~start),
+        # (A beat takes the array S cycles, ready on the last: TREADY waits for it, TDATA is held.)
+        in_ok, open_ = Signal(), Signal()
+        m.d.comb += [open_.eq(~busy & (u_count < beats) & ~cfg_we & ~start),
+                     self.s_axis_u_tready.eq(open_ & arr.i_u.ready),
                      in_ok.eq(self.s_axis_u_tvalid & self.s_axis_u_tready),
-                     arr.i_u.valid.eq(in_ok), arr.i_u.payload.eq(self.s_axis_u_tdata)]
+                     arr.i_u.valid.eq(self.s_axis_u_tvalid & open_), arr.i_u.payload.eq(self.s_axis_u_tdata)]
         with m.If(in_ok):
             m.d.core += u_count.eq(u_count + 1)
             with m.If(self.s_axis_u_tlast != (u_count + 1 == beats)):

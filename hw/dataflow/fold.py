@@ -8,13 +8,17 @@ flight at once, interleaved in the units' pipelines.
 
 Hardware, per the schedule:
 
-- A phase counter ``0 .. ii-1``, free running from reset. An input set may enter (``i_valid``) only
+- The phase ``0 .. ii-1``, free running from reset. An input set may enter (``i_valid``) only
   on a cycle where the phase is 0, i.e. ``k * ii`` cycles after reset; its outputs leave together,
-  with ``o_valid``, :attr:`latency` cycles later.
+  with ``o_valid``, :attr:`latency` cycles later. The phase is one-hot, and each unit has its own
+  copy (``<unit>_phase``, ``ii`` flip-flops rotating; ``phase`` for values no unit reads): a phase
+  bit enables the storage registers of one unit and drives its select tables, so no phase decode
+  fans out over the whole datapath (the (8, 8, 1) quadrotor array with one shared binary counter
+  had decode nets of 800-2,300 loads, the most congested nets nextpnr reported).
 - Per unit: one core (an ``addsub`` unit is an ``add`` core whose ``b`` sign a constant table flips
   for ``sub``: IEEE ``a - b`` is ``a + (-b)``, NaNs canonical either way; a ``cmp`` unit holds one
   core per comparison the graph uses, its result picked by phase). Each operand port has a
-  multiplexer over the values the unit reads, its select a constant table indexed by the phase.
+  multiplexer over the values the unit reads, its select a constant table indexed by the unit's phase.
   A unit of latency ``L >= 1`` registers its operands after the multiplexers and holds a core of
   latency ``L - 1``: the unit's latency (so the schedule) is unchanged, and the multiplexer is
   timed to its own register instead of in series with the core's first section (on ECP5, the
@@ -23,8 +27,9 @@ Hardware, per the schedule:
   3,000 more LUT4, as Yosys no longer merges the phase decoder into the multiplexers).
 - Storage for live values: every value (unit result, input word, logic result) that is read after
   the cycle it appears is captured in a chain of registers enabled once per ``ii`` cycles, on its
-  own phase; entry ``j`` holds the value of the set that produced it ``j + 1`` strides ago, so a
-  read ``d >= 1`` cycles after the value appeared taps entry ``(d - 1) // ii``. A value living
+  own phase (by the phase copy of the unit that produces it, else of the first unit that reads it);
+  entry ``j`` holds the value of the set that produced it ``j + 1`` strides ago, so a read
+  ``d >= 1`` cycles after the value appeared taps entry ``(d - 1) // ii``. A value living
   ``d_last`` cycles costs ``ceil(d_last / ii)`` words: the registers of modulo variable expansion,
   with taps fixed at compile time (no rotating addresses). At ``ii = 1`` this is exactly the spatial
   compiler's delay line. Registers rather than ``amaranth.lib.memory``: every tapped value is read
@@ -97,6 +102,7 @@ class FoldedDatapath(wiring.Component):
         self._reads = self._plan_reads()
         self._depth = self._plan_storage()
         self._ports = self._plan_ports()
+        self._owner = self._plan_owners()
         width = lambda i: 1 if graph.nodes[i].is_bool else 32
         self.storage_bits = sum(d * width(i) for i, d in self._depth.items())
         self.mux_bits = sum(32 * len(srcs) for srcs, _ in self._ports.values() if len(srcs) > 1)
@@ -154,6 +160,17 @@ class FoldedDatapath(wiring.Component):
                 table[t % s.ii] = srcs.index(key)
         return ports
 
+    def _plan_owners(self):
+        """node -> the unit whose phase enables its storage chain: its own unit for a unit's
+        result, else the unit that reads it first (``None``: read by outputs only)."""
+        s, owner = self.schedule, {}
+        for node in sorted(self.graph.nodes, key=lambda n: -1 if s.issue[n.index] is None else s.issue[n.index]):
+            if s.unit[node.index] is not None:
+                owner[node.index] = s.unit[node.index]
+                for a in node.args:
+                    owner.setdefault(a, s.unit[node.index])
+        return {i: owner.get(i) for i in self._depth}
+
     def _cmp_ops(self):
         return [op for op in UNIT_KINDS["cmp"] if op in self.graph.op_counts()]
 
@@ -169,9 +186,19 @@ class FoldedDatapath(wiring.Component):
     def elaborate(self, platform):
         m = Module()
         s, nodes, ii = self.schedule, self.graph.nodes, self.ii
-        phase = Signal(range(ii), name="phase")
-        if ii > 1:
-            m.d.sync += phase.eq(Mux(phase == ii - 1, 0, phase + 1))
+        rings = {}
+
+        def ring(owner):
+            """The one-hot phase of ``owner`` (a unit, or ``None`` for the rest): bit p high on phase p."""
+            if owner not in rings:
+                if ii == 1:
+                    rings[owner] = Const(1, 1)
+                else:
+                    name = "phase" if owner is None else f"{owner[0]}{owner[1]}_phase"
+                    rings[owner] = r = Signal(ii, name=name, init=1)
+                    m.d.sync += r.eq(r.rotate_left(1))
+            return rings[owner]
+
         live = [None] * len(nodes)            # per node, the signal carrying it on its ready cycle
         chains = {}
 
@@ -179,16 +206,13 @@ class FoldedDatapath(wiring.Component):
             node, j = self._source(producer, cycle)
             return live[node] if j < 0 else chains[node][j]
 
-        def table(name, width, rows):
-            """A constant table indexed by the phase (``None`` rows: don't care, 0)."""
+        def table(name, width, rows, owner):
+            """A constant table indexed by ``owner``'s phase (``None`` rows: don't care, 0): bit b is
+            the OR of the phase bits whose row has bit b."""
             sig = Signal(width, name=name)
-            with m.Switch(phase):
-                for p, row in enumerate(rows):
-                    if row:
-                        with m.Case(p):
-                            m.d.comb += sig.eq(row)
-                with m.Default():                 # a complete case statement (Verilator CASEINCOMPLETE)
-                    m.d.comb += sig.eq(0)
+            phase = ring(owner)
+            m.d.comb += sig.eq(Cat(*(Cat(*(phase[p] for p, row in enumerate(rows) if row and row >> b & 1)).any()
+                                     for b in range(width))))
             return sig
 
         def select(target, sel, values):
@@ -206,7 +230,7 @@ class FoldedDatapath(wiring.Component):
                 return
             width = len(live[i])
             regs = [Signal(width, name=f"n{i}_s{j}", reset_less=True) for j in range(self._depth[i])]
-            with m.If(phase == s.ready[i] % ii):
+            with m.If(ring(self._owner[i])[s.ready[i] % ii]):
                 m.d.sync += [dst.eq(src) for dst, src in zip(regs, [live[i]] + regs[:-1])]
             chains[i] = regs
 
@@ -237,7 +261,7 @@ class FoldedDatapath(wiring.Component):
                 continue                      # a unit the schedule never uses is not built
             lat = s.unit_latency[kind]
             if kind == "addsub":
-                flip = table(f"addsub{u}_sub", 1, self._phase_rows(kind, u, lambda op: op == "sub"))
+                flip = table(f"addsub{u}_sub", 1, self._phase_rows(kind, u, lambda op: op == "sub"), (kind, u))
                 core = self._core_factory("add", lat - (lat > 0))
                 m.submodules[f"addsub{u}"] = core
                 operands(core, lat, f"addsub{u}", a, Cat(b[:31], b[31] ^ flip))
@@ -264,7 +288,7 @@ class FoldedDatapath(wiring.Component):
                     for i in range(len(nodes)):
                         if s.unit[i] == (kind, u):
                             rows[(s.issue[i] + lat) % ii] = cmp_ops.index(nodes[i].op)
-                    sel = table(f"cmp{u}_op", max(len(outs) - 1, 1).bit_length(), rows)
+                    sel = table(f"cmp{u}_op", max(len(outs) - 1, 1).bit_length(), rows, (kind, u))
                     z = Signal(name=f"cmp{u}_z")
                     select(z, sel, outs)
                     results[kind, u] = z
@@ -287,7 +311,7 @@ class FoldedDatapath(wiring.Component):
             if len(values) == 1:
                 m.d.comb += operand.eq(values[0])
             elif values:
-                sel = table(f"{kind}{u}_{'ab'[k]}_sel", (len(values) - 1).bit_length(), rows)
+                sel = table(f"{kind}{u}_{'ab'[k]}_sel", (len(values) - 1).bit_length(), rows, (kind, u))
                 select(operand, sel, values)
         drive_outputs(m, self, read, lambda out, group, k: Mux(unpack(out).is_nan, CANONICAL_NAN, out))
         drive_valid(m, self)

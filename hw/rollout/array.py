@@ -8,8 +8,9 @@ Host protocol (all on the rising clock edge, ``sync`` domain):
    the input counters. An N outside 1 .. NMAX announces no batch: start is refused until a valid N.
 2. Inputs: N beats on ``i_u``, one per rollout i = 0 .. N-1, each the rollout's whole input sequence
    (H * nu float32, u[i, 0] first; float32 word t * nu + c is input channel c at step t). The beat
-   lands in all K stage banks of pipeline i mod P at once. ``i_u.ready`` is always high; beats
-   beyond N are dropped and set error bit 1 (``ERR_OVERFLOW``).
+   lands in all K stage banks of pipeline i mod P, one iteration per cycle: it takes S cycles, and
+   ``i_u.ready`` is high on its last (always with S = 1); the payload must stay put until then, as
+   on any stream. Beats beyond N are dropped in one cycle and set error bit 1 (``ERR_OVERFLOW``).
 3. ``start``: accepted in a cycle when idle, a valid N is announced and all its N inputs are
    loaded, and N is not being written in that same cycle; then ``busy`` rises and (rollout index,
    J) pairs leave on ``o_cost``, each rollout exactly once, in no fixed order. When all N have been
@@ -160,7 +161,7 @@ class RolloutArray(wiring.Component):
         onchip = self.n_sampling > 0
         m.submodules.regs = regs = RegisterFile(self.nx, self.n_params, cfg.max_rollouts, self.settle_cycles,
                                                 self.n_sampling, self.n_averaging)
-        m.submodules.loader = loader = InputLoader(self.nu, cfg.horizon, P, R, cfg.max_rollouts,
+        m.submodules.loader = loader = InputLoader(self.nu, cfg.horizon, cfg.stage_size, P, R, cfg.max_rollouts,
                                                    1 if onchip else None)
         m.submodules.scheduler = sched = Scheduler(P, cfg.stage_size, self.loop_cycles, R, cfg.max_rollouts, self.ii)
         m.submodules.arbiter = arbiter = CostArbiter(P, self.idx_bits, cfg.max_rollouts)
@@ -214,8 +215,8 @@ class RolloutArray(wiring.Component):
         m.submodules.averager = avg
         costs, out = arbiter.o_cost, self.o_cost
         nominal = Signal(data.ArrayLayout(32, H * nu))        # the batch's nominal, written with its beat
-        with m.If(loader.bank.we):
-            m.d.sync += nominal.eq(loader.bank.data)
+        with m.If(loader.taken):
+            m.d.sync += nominal.eq(self.i_u.payload)
         with m.If(go):
             m.d.sync += avg_on.eq(regs.averaging[0][0])
         words = regs.sampling.as_value()

@@ -119,9 +119,10 @@ class ArrayDesign:
         return 8 * (self.n_results if averaged and self.averager is not None else n)
 
     def load_cycles(self, n):
-        """Host cycles to load a batch: the register writes and one input beat per rollout (on-chip
-        sampling: the sampling words (and averaging words) too, and one beat, the nominal)."""
-        return self.n_addr + 1 + (self.n_sampling + self.n_averaging + 1 if self.n_sampling else n)
+        """Host cycles to load a batch: the register writes and one input beat per rollout, S cycles
+        each (on-chip sampling: the sampling words (and averaging words) too, and one beat, the nominal)."""
+        beats = 1 if self.n_sampling else n
+        return self.n_addr + 1 + (self.n_sampling + self.n_averaging if self.n_sampling else 0) + beats * self.cfg.stage_size
 
 
 def build_array(cfg, latencies=None):

@@ -10,7 +10,7 @@ signature            source -> sinks              members
 :class:`Params`      register file -> pipelines   x0 (initial state), p (cost parameters)
 :class:`Schedule`    scheduler -> every stage     take_up (phase s == 0), step (s)
 :class:`Feed`        scheduler -> one pipeline    valid, idx: local rollout entering stage 0
-:class:`BankWrite`   loader -> pipeline -> stage  we, addr (local rollout), data (its inputs)
+:class:`BankWrite`   loader -> pipeline -> stage  we, addr (local rollout, iteration), data (its inputs)
 :class:`Slot`        stage -> next stage          x, c (running cost), valid, idx
 :class:`Cost`        terminal stage -> FIFO       valid, payload (:func:`cost_layout`); no ready
 :class:`Sampling`    register file -> stages      key (seed, batch), sp (sigma, u_min, u_max); on-chip sampling
@@ -20,7 +20,7 @@ signature            source -> sinks              members
 from amaranth.lib import data, wiring
 from amaranth.lib.wiring import Out
 
-__all__ = ["index_bits", "step_bits", "cost_layout", "Params", "Schedule", "Feed", "BankWrite", "Slot", "Cost", "Sampling"]
+__all__ = ["index_bits", "step_bits", "slice_bits", "cost_layout", "Params", "Schedule", "Feed", "BankWrite", "Slot", "Cost", "Sampling"]
 
 
 def index_bits(rollouts_per_pipeline):
@@ -31,6 +31,11 @@ def index_bits(rollouts_per_pipeline):
 def step_bits(stage_size):
     """Width of an iteration number 0 .. S-1."""
     return max(1, (stage_size - 1).bit_length())
+
+
+def slice_bits(stage_size):
+    """Width of the iteration field of a bank address: ``ceil(log2 S)``, 0 when S = 1."""
+    return (stage_size - 1).bit_length()
 
 
 def cost_layout(idx_bits):
@@ -61,10 +66,17 @@ class Feed(wiring.Signature):
 
 
 class BankWrite(wiring.Signature):
-    """One word of an input bank: ``we``, ``addr`` (local rollout), ``data`` (``words`` float32)."""
+    """One write into input banks: ``we``, ``addr`` and ``data`` (``words`` float32).
 
-    def __init__(self, idx_bits, words):
-        super().__init__({"we": Out(1), "addr": Out(idx_bits), "data": Out(data.ArrayLayout(32, words))})
+    ``addr`` is (local rollout ``j``) << :func:`slice_bits` (S) | iteration ``s``: a bank word holds
+    one rollout's nu inputs of one iteration, so a stage reads the word it needs instead of picking
+    it out of all S (no S-to-1 multiplexer behind the bank). ``data`` is nu words per stage it feeds
+    (stage k's at words k * nu ..).
+    """
+
+    def __init__(self, idx_bits, stage_size, words):
+        super().__init__({"we": Out(1), "addr": Out(idx_bits + slice_bits(stage_size)),
+                          "data": Out(data.ArrayLayout(32, words))})
 
 
 class Slot(wiring.Signature):

@@ -1,7 +1,8 @@
 """One pipeline: K rollout stages in a chain, the terminal stage, and a cost FIFO.
 
-An input beat (``u``) writes one rollout's whole input sequence, u[t] for t = 0 .. H-1, into the
-K stage banks at once: stage k receives steps k*S .. k*S + S-1 (float32 words k*S*nu ..).
+An input beat writes one rollout's input sequence, u[t] for t = 0 .. H-1, into the K stage banks
+over S cycles (``u``, one iteration per cycle): in cycle s, stage k receives step k*S + s (words
+k*nu .. of ``u.data``).
 
 Every rollout of a pipeline enters stage 0 (``feed``) with the initial state x0 and cost 0; after K
 stages of S iterations each (H = K * S) the terminal stage adds phi(x_H). Costs wait in a FIFO that
@@ -39,7 +40,7 @@ class Pipeline(wiring.Component):
     ----------
     params : In(:class:`~.interfaces.Params`).   feed : In(:class:`~.interfaces.Feed`).
     sched : In(:class:`~.interfaces.Schedule`).
-    u : In(:class:`~.interfaces.BankWrite`), a whole input sequence (H * nu float32) per beat.
+    u : In(:class:`~.interfaces.BankWrite`), one iteration of every stage (K * nu float32) per cycle.
     o_cost : Out(stream.Signature(cost_layout(idx_bits))), local rollout index and J.
     sampling : In(:class:`~.interfaces.Sampling`); q : In(16), this pipeline's index (on-chip sampling only).
     """
@@ -52,7 +53,7 @@ class Pipeline(wiring.Component):
         self.onchip = onchip
         members = {
             "params": In(Params(nx, n_params)), "feed": In(Feed(idx_bits)), "sched": In(Schedule(stage_size)),
-            "u": In(BankWrite(idx_bits, nu * stage_size * len(stages))),
+            "u": In(BankWrite(idx_bits, stage_size, nu * len(stages))),
             "o_cost": Out(stream.Signature(cost_layout(idx_bits))),
         }
         if onchip:
@@ -72,7 +73,7 @@ class Pipeline(wiring.Component):
             wiring.connect(m, a.dn, b.up)
         wiring.connect(m, wiring.flipped(self.sched), *(stage.sched for stage in stages))
         m.d.comb += term.take_up.eq(self.sched.take_up)
-        word = len(self.u.data.as_value()) // len(stages)     # one rollout's S inputs for one stage
+        word = len(self.u.data.as_value()) // len(stages)     # one iteration's nu inputs for one stage
         for stage in stages + [term]:
             m.d.comb += stage.p.eq(self.params.p)
         if self.onchip:

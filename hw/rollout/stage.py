@@ -15,26 +15,29 @@ costs no wide delay line: the outputs are held in one register set, loaded when 
 goes through ``L - 1 - latency`` flip-flops and the rollout index through ``L / ii`` registers
 shifted once per ``ii`` cycles (:func:`~.phase.strided_delay`).
 
-Input buffer bank: ``R`` words (``R`` rollouts per pipeline) of ``S * nu`` float32, word ``j``
-holding u of local rollout ``j`` for this stage's S iterations (iteration ``s`` in float32 words
-``s * nu .. s * nu + nu - 1``). The loader writes a whole word per beat through ``u``
-(:class:`~.interfaces.BankWrite`); the stage reads word ``idx`` and picks iteration ``sched.step``.
+Input buffer bank: ``R * 2^b`` words of ``nu`` float32 (``R`` rollouts per pipeline, ``b`` =
+:func:`~.interfaces.slice_bits` (S)), word ``j * 2^b + s`` holding u of local rollout ``j`` at
+this stage's iteration ``s``. The loader writes one word per cycle through ``u``
+(:class:`~.interfaces.BankWrite`, S cycles per beat); the stage reads word (``idx``, ``sched.step``)
+of the slot it registers, so the bank's read port is the datapath's u, with no S-to-1 multiplexer
+behind it (addresses s >= S of a non-power-of-two S are never used: 2^b / S of the bits, e.g.
+32 / 25, for an address without a multiplier).
 
 On-chip sampling (``pipelines`` given): the datapath is the sampled rollout graph
 (:func:`hw.kernel.sampling.trace_sampled_stage`), which draws u = clip(nominal + sigma * eps, u_min,
-u_max) itself. The bank is then one register word, this stage's S steps of the nominal (same layout,
-written by the one nominal beat of the batch, ``u.addr`` ignored), and the datapath's counters are
+u_max) itself. The bank is then S register words, this stage's S steps of the nominal (written by
+the one nominal beat of the batch, word ``s`` at ``u.addr`` = s), and the datapath's counters are
 the rollout's global index i = idx * P + ``q`` (``q``: the pipeline's index, a port so one stage
 module serves every pipeline) and the step t = ``t0`` + s (``t0`` = k * S, tied by the pipeline),
 both taken from the registered slot, so they travel with it.
 """
 
-from amaranth.hdl import Module, Mux, Signal, unsigned
+from amaranth.hdl import Cat, Module, Mux, Signal, unsigned
 from amaranth.lib import data, wiring
 from amaranth.lib.memory import Memory
 from amaranth.lib.wiring import In, Out
 
-from .interfaces import BankWrite, Sampling, Schedule, Slot, index_bits, step_bits
+from .interfaces import BankWrite, Sampling, Schedule, Slot, index_bits, slice_bits, step_bits
 from .phase import delay, phase_counter, strided_delay
 from .timing import loop_cycles
 
@@ -51,7 +54,7 @@ class RolloutStage(wiring.Component):
     latency : int, the datapath's latency in cycles.
     nx, nu, n_params : state, input and parameter counts.
     stage_size : S.
-    rollouts_per_pipeline : R, rollouts one pipeline holds (the bank depth).
+    rollouts_per_pipeline : R, rollouts one pipeline holds (the bank holds R x S words).
     ii : int, the datapath's initiation interval (1: spatial; see the module docstring).
     pipelines : P for on-chip sampling (the datapath also has ports ``key``, ``ctr``, ``sp``), or
         ``None`` (host sampling).
@@ -80,7 +83,7 @@ class RolloutStage(wiring.Component):
         self.pipelines = pipelines
         members = {
             "up": In(Slot(nx, self.idx_bits)), "dn": Out(Slot(nx, self.idx_bits)),
-            "sched": In(Schedule(stage_size)), "u": In(BankWrite(self.idx_bits, nu * stage_size)),
+            "sched": In(Schedule(stage_size)), "u": In(BankWrite(self.idx_bits, stage_size, nu)),
             "p": In(data.ArrayLayout(32, n_params)),
         }
         if pipelines is not None:
@@ -91,13 +94,14 @@ class RolloutStage(wiring.Component):
         m = Module()
         m.submodules.datapath = dp = self._datapath
         onchip = self.pipelines is not None
-        if onchip:                                  # the nominal of this stage's S steps, one word
-            nominal = Signal(32 * self._nu * self.stage_size, reset_less=True)
-            with m.If(self.u.we):
-                m.d.sync += nominal.eq(self.u.data.as_value())
+        S, u_width, b = self.stage_size, 32 * self._nu, slice_bits(self.stage_size)
+        if onchip:                                  # the nominal of this stage's S steps, word s = step s
+            nominal = [Signal(u_width, name=f"nominal{s}", reset_less=True) for s in range(S)]
+            for s, word in enumerate(nominal):
+                with m.If(self.u.we & (self.u.addr[:b] == s) if b else self.u.we):
+                    m.d.sync += word.eq(self.u.data.as_value())
         else:
-            m.submodules.bank = bank = Memory(shape=unsigned(32 * self._nu * self.stage_size), depth=self.depth,
-                                              init=[])
+            m.submodules.bank = bank = Memory(shape=unsigned(u_width), depth=self.depth << b, init=[])
             write = bank.write_port()
             read = bank.read_port(domain="sync")
             m.d.comb += [write.en.eq(self.u.we), write.addr.eq(self.u.addr), write.data.eq(self.u.data.as_value())]
@@ -116,15 +120,13 @@ class RolloutStage(wiring.Component):
         m.d.sync += [x_r.eq(sel["x"]), c_r.eq(sel["c"]), idx_r.eq(sel["idx"]), valid_r.eq(sel["valid"])]
         step_r = Signal.like(self.sched.step, reset_less=True)       # iteration of the registered slot
         m.d.sync += step_r.eq(self.sched.step)
-        u_width = 32 * self._nu
         if onchip:
-            word = nominal
+            u = Cat(*nominal).word_select(step_r, u_width) if S > 1 else nominal[0]
             m.d.comb += [dp.key.eq(self.sampling.key), dp.sp.eq(self.sampling.sp),
                          dp.ctr[0].eq(idx_r * self.pipelines + self.q), dp.ctr[1].eq(self.t0 + step_r)]
-        else:
-            m.d.comb += read.addr.eq(sel["idx"])
-            word = read.data
-        u = word.word_select(step_r, u_width) if self.stage_size > 1 else word
+        else:                                       # the registered slot's word: (idx, step) now
+            m.d.comb += read.addr.eq(Cat(self.sched.step[:b], sel["idx"]))
+            u = read.data
 
         m.d.comb += [dp.x.eq(x_r), dp.c.eq(c_r), dp.u.eq(u), dp.p.eq(self.p), dp.i_valid.eq(valid_r)]
         if self.ii > 1:
