@@ -60,7 +60,7 @@ class Words:
 def any_batch(cfg, n, seed):
     """``(x0, U, params)``: the quadrotor problem above, or random values for another model."""
     if cfg.model == "quadrotor":
-        return HOVER, batch(cfg, n, seed), params(seed)
+        return HOVER.copy(), batch(cfg, n, seed), params(seed)      # a copy: callers may poke it
     model, rng = cfg.build_model(), np.random.default_rng(seed)
     return (rng.normal(0, 1, model.nx).astype(np.float32), rng.normal(0, 1, (n, cfg.horizon, model.nu)).astype(np.float32),
             Words(rng.uniform(0.1, 2.0, model.params.size).astype(np.float32)))
