@@ -126,6 +126,7 @@ async def back_pressure_and_irq(dut):
         assert await tb.read("STATUS") == 0 and dut.irq.value == 0
     # A beat beyond N waits in the source until N is written again, then lands.
     tb.source.set_pause_generator(None)
+    tb.source.pause = False                  # (the generator's last value would otherwise stay)
     beat = bytes(tb.beat_bytes)
     await tb.source.send(AxiStreamFrame(beat))
     await ClockCycles(dut.aclk, 20)
