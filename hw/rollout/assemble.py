@@ -9,6 +9,7 @@ the default hook builds every component in place, so ``amaranth.sim`` can run th
 from dataclasses import dataclass
 
 from hw.dataflow import CORE_OPS, Datapath, FoldedDatapath, ii_bound, modulo_schedule, schedule
+from hw.dataflow.modulo import UNIT_KINDS
 from hw.fp import MAX_LATENCY, core_name, make_core, resolve_latency
 from hw.kernel import trace_stages
 from hw.kernel.sampling import trace_sampled_stage
@@ -55,6 +56,19 @@ def _folded_ii(fold, *graphs):
     return max(ii_bound(graph, fold.budget) for graph in graphs)
 
 
+def budget_at(budget, graph, ii):
+    """The units of ``budget`` that ``graph`` needs at initiation interval ``ii``: per kind,
+    ``min(budget, ceil(ops / ii))`` (``ops`` of that kind in the graph; 0 when it has none).
+
+    At the array's one II the datapath that does not set it needs fewer units than the budget (the
+    quadrotor's terminal at (8, 8, 1), II 11: 3 mul and 3 addsub of 8), and so may the other kinds
+    of the one that does (its 73 mul at II 11: 7 of 8): a unit built beyond these would idle, and
+    costs a core, its operand multiplexers and their wiring. The resource bound stays <= ``ii``."""
+    counts = graph.op_counts()
+    return {kind: min(units, -(-sum(counts.get(op, 0) for op in UNIT_KINDS[kind]) // ii))
+            for kind, units in budget.items()}
+
+
 def _compiler(cfg, rollout_graph, terminal_graph, latencies, core):
     """``(compile(graph) -> datapath, ii)`` for ``cfg``: spatial, or folded on ``cfg.fold`` at the
     larger of the two graphs' resource bounds (see :func:`assemble_array`)."""
@@ -63,7 +77,8 @@ def _compiler(cfg, rollout_graph, terminal_graph, latencies, core):
         return lambda graph: Datapath(graph, latencies, core_factory=core), 1
     ii = _folded_ii(fold, rollout_graph, terminal_graph)
     folded_latencies = {**MAX_LATENCY, **(latencies or {})}
-    return lambda graph: FoldedDatapath(graph, fold.budget, folded_latencies, core_factory=core, ii=ii), ii
+    return lambda graph: FoldedDatapath(graph, budget_at(fold.budget, graph, ii), folded_latencies,
+                                        core_factory=core, ii=ii), ii
 
 
 def array_timing(cfg, latencies=None):
@@ -81,7 +96,7 @@ def array_timing(cfg, latencies=None):
     else:
         ii = _folded_ii(cfg.fold, rollout_graph, terminal_graph)
         folded = {**MAX_LATENCY, **(latencies or {})}
-        figures = [(modulo_schedule(graph, cfg.fold.budget, folded, ii).latency, 0)
+        figures = [(modulo_schedule(graph, budget_at(cfg.fold.budget, graph, ii), folded, ii).latency, 0)
                    for graph in (rollout_graph, terminal_graph)]
     (rollout, rollout_settle), (terminal, terminal_settle) = figures
     return ArrayTiming(cfg.pipelines, cfg.horizon, cfg.stage_size, ii, rollout, terminal,

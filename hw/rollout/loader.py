@@ -93,7 +93,9 @@ class InputLoader(wiring.Component):
                      self.loaded_all.eq(loaded == expected),
                      self.overflow.eq(self.i_u.valid & ~room & ~self.lock),
                      self.refused.eq(self.i_u.valid & self.lock)]
-        m.d.comb += [self.bank.we.eq(accept), self.bank.addr.eq(Cat(s, load_j)),
+        local = Signal(len(self.bank.addr) - len(s), name="local_index")    # load_j as the address wants it
+        m.d.comb += local.eq(load_j)
+        m.d.comb += [self.bank.we.eq(accept), self.bank.addr.eq(Cat(s, local)),
                      self.bank.data.eq(Cat(*(word if S == 1 else word.word_select(s, width) for word in slices)))]
         with m.If(self.rewind | self.consume):
             m.d.sync += [loaded.eq(0), load_q.eq(0), load_j.eq(0)]
