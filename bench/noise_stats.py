@@ -3,21 +3,22 @@
 Draws ``--draws`` values (default 10,000,000) in chunks of shape (2 seeds, 2 batches, R rollouts,
 25 steps, 4 channels), so memory stays bounded (about 30 MB per million draws in a chunk), and
 reports mean, variance, the exact Kolmogorov-Smirnov distance to N(0, 1) (from the counts of each
-distinct float32 value: the generator has at most 262,141 of them), the extreme draws, and the
+distinct float32 value: the generator has 4,096 of them), the extreme draws, and the
 Pearson correlation between neighbouring seeds, batches, rollouts, steps and channels.
 
-``--synth`` instead synthesises the generator's datapath with Yosys for the xcu55c (``hw.synth``,
-flat, out of context): the whole generator and its Threefry-2x32-20 part alone (``bits`` outputs).
+``--synth`` instead synthesises with Yosys for the xcu55c (``hw.synth``, flat, out of context): the
+generator's datapath (one Threefry call, its 5 draws), its Threefry-2x32-20 part alone (``bits``
+outputs) and a stage's whole 4-channel sampler (u = clip(nominal + sigma * eps)).
 
-``--fit`` instead refits the Gaussian correction (odd polynomials of degree 1..9 mapping the centred
-Irwin-Hall sum of 4 uniforms to N(0, 1) quantiles, least squares weighted by the density) and prints,
-per degree, the coefficients, the KS distance, the variance error and where the tails end: the
-numbers behind ``hw.kernel.noise``'s choice (degree 7).
+``--designs`` instead prints the exact distribution properties (no sampling) of the Gaussian
+constructions considered: table inversion of a b-bit uniform (b = 10, 12, 14; the generator uses
+12), the sum of four 8-bit uniforms through a quantile table, the plain CLT of four 16-bit uniforms:
+the numbers behind ``hw.kernel.noise``'s choice.
 
-``--rtl N`` instead streams N counters through the generator's datapath on ``--simulator``
-(default Verilator) and compares every output bit-exact with the golden model.
+``--rtl N`` instead streams N counters (5 draws each) through the generator's datapath on
+``--simulator`` (default Verilator) and compares every output bit-exact with the golden model.
 
-Usage: ``python bench/noise_stats.py [--draws N] [--seed S] [--synth] [--fit] [--rtl N [--simulator S]]``;
+Usage: ``python bench/noise_stats.py [--draws N] [--seed S] [--synth] [--designs] [--rtl N [--simulator S]]``;
 prints a markdown table.
 """
 
@@ -106,45 +107,62 @@ def table(stats):
             ("KS distance to N(0, 1)", stats["ks"], BOUNDS["KS distance"])]
     rows += [(f"|corr| neighbouring {PLURAL[axis]} ({stats['pairs'][axis]:,} pairs)", abs(stats["corr"][axis]),
               BOUNDS["|correlation|"]) for axis in AXES]
-    lines = [f"{stats['draws']:,} draws; extremes {stats['min']:.3f} .. {stats['max']:.3f} "
-             f"(tails end at +-{TAIL_END}); {stats['distinct']:,} distinct values", "",
+    lines = [f"{stats['draws']:,} draws; extremes {stats['min']:.4f} .. {stats['max']:.4f} "
+             f"(tails end at +-{TAIL_END:.4f}); {stats['distinct']:,} distinct values", "",
              "| statistic | value | bound | |", "|---|---:|---:|---|"]
     lines += [f"| {name} | {value:.2e} | {bound:.0e} | {'ok' if value <= bound else 'FAIL'} |"
               for name, value, bound in rows]
     return lines, all(value <= bound for _, value, bound in rows)
 
 
-def fit_lines(k=4, grid=40_001):
-    """The correction fits (see the module docstring), continuous Irwin-Hall(k) model: markdown lines."""
-    from math import comb, factorial
-    x = np.linspace(0, k, grid)[1:-1]                  # the sum of k uniforms on [0, 1)
-    s = (x - k / 2) / k                                # hw.kernel.noise's s, in (-0.5, 0.5)
-    cdf = sum((-1) ** j * comb(k, j) * np.clip(x - j, 0, None) ** k for j in range(k + 1)) / factorial(k)
-    density = sum((-1) ** j * comb(k, j) * k * np.clip(x - j, 0, None) ** (k - 1) for j in range(k + 1)) / factorial(k)
+def _discrete_properties(values, probs):
+    """KS distance to N(0, 1), variance - 1 and the largest |value| of a discrete distribution."""
+    order = np.argsort(values)
+    values, probs = np.asarray(values, np.float64)[order], np.asarray(probs, np.float64)[order]
+    phi = np.vectorize(NormalDist().cdf)(values)
+    after = np.cumsum(probs)
+    ks = max(np.max(np.abs(after - phi)), np.max(np.abs(after - probs - phi)))
+    mean = probs @ values
+    return ks, probs @ values ** 2 - mean * mean - 1, np.max(np.abs(values))
+
+
+def design_lines():
+    """Exact properties of the candidate Gaussian constructions (module docstring): markdown lines."""
+    from math import comb
+    from hw.kernel.noise import _magnitudes
     normal = NormalDist()
-    target = np.vectorize(normal.inv_cdf)(np.clip(cdf, 1e-15, 1 - 1e-15))
-    lines = ["| degree | KS distance | variance - 1 | tails end at | coefficients c1, c3, ... |", "|---:|---:|---:|---:|---|"]
-    for degree in (1, 3, 5, 7, 9):
-        powers = np.arange(1, degree + 1, 2)
-        basis = s[:, None] ** powers
-        weight = np.sqrt(density)
-        coef = np.linalg.lstsq(basis * weight[:, None], target * weight, rcond=None)[0]
-        z = basis @ coef
-        ks = np.max(np.abs(cdf - np.vectorize(normal.cdf)(z)))
-        variance = np.sum(density * z * z) * (x[1] - x[0]) - 1
-        tail = float(0.5 ** powers @ coef)
-        lines.append(f"| {degree} | {ks:.1e} | {variance:.1e} | {tail:.2f} | {', '.join(f'{c:.8g}' for c in coef)} |")
+    lines = ["| construction | uniform bits per draw | draws per Threefry call | table | KS distance | variance - 1 | tails end at |",
+             "|---|---:|---:|---|---:|---:|---:|"]
+    for bits in (10, 12, 14):
+        m = _magnitudes(bits - 1).astype(np.float64)
+        ks, var, tail = _discrete_properties(np.concatenate([-m, m]), np.full(2 * len(m), 1 / (2 * len(m))))
+        lines.append(f"| inversion, 2^{bits} bin means{' (chosen)' if bits == 12 else ''} | {bits} | {64 // bits} | "
+                     f"{len(m):,} x 31 bit | {ks:.1e} | {var:.1e} | {tail:.2f} |")
+    counts = np.ones(256)                               # sum of four 8-bit uniforms, S in 0..1020
+    for _ in range(3):
+        counts = np.convolve(counts, np.ones(256))
+    probs = counts / counts.sum()
+    mid = np.cumsum(probs) - probs / 2                  # the quantile of each S's mid-probability
+    z = np.vectorize(normal.inv_cdf)(mid)
+    ks, var, tail = _discrete_properties(z, probs)
+    lines.append(f"| Irwin-Hall 4 x 8 bit, quantile table | 32 | 2 | 511 x 31 bit | {ks:.1e} | {var:.1e} | {tail:.2f} |")
+    # plain CLT, four 16-bit uniforms scaled to variance 1: the continuous Irwin-Hall(4) approximation
+    x = np.linspace(-2 * np.sqrt(3), 2 * np.sqrt(3), 20_001)         # z = (u - 2) / sqrt(1/3), u in [0, 4]
+    u = x / np.sqrt(3) + 2
+    cdf = sum((-1) ** j * comb(4, j) * np.clip(u - j, 0, None) ** 4 for j in range(5)) / 24
+    ks = np.max(np.abs(cdf - np.vectorize(normal.cdf)(x)))
+    lines.append(f"| CLT, 4 x 16 bit, one scale multiply | 64 | 1 | - | {ks:.1e} | 0 | {x[-1]:.2f} |")
     return lines
 
 
 def rtl_vectors(n, rng):
-    """Streamed counters (i, t, c) (n, 3), key rows (seed, batch) (8, 2), the segment of each vector.
+    """Streamed counters (i, t) (n, 2), key rows (seed, batch) (8, 2), the segment of each vector.
 
     Edge values first: zero and all-ones counters and keys, the top bit of i, t's last step.
     """
-    ctr = np.stack([rng.integers(0, 2 ** 32, n, dtype=np.uint64), rng.integers(0, 2 ** 24, n),
-                    rng.integers(0, 256, n)], axis=1).astype(np.uint32)
-    edges = np.array([[0, 0, 0], [0xFFFFFFFF, 2 ** 24 - 1, 255], [0x80000000, 1, 128], [1, 0, 3]], np.uint32)
+    ctr = np.stack([rng.integers(0, 2 ** 32, n, dtype=np.uint64), rng.integers(0, 2 ** 24, n)],
+                   axis=1).astype(np.uint32)
+    edges = np.array([[0, 0], [0xFFFFFFFF, 2 ** 24 - 1], [0x80000000, 1], [1, 0]], np.uint32)
     ctr[:min(n, 4)] = edges[:min(n, 4)]
     key = np.array([[0, 0], [0xFFFFFFFF, 0xFFFFFFFF], [7, 3], *rng.integers(0, 2 ** 32, (5, 2))], dtype=np.uint32)
     return ctr, key, np.repeat(np.arange(len(key)), -(-n // len(key)))[:n]
@@ -152,7 +170,7 @@ def rtl_vectors(n, rng):
 
 def rtl_mismatches(n, simulator="verilator", seed=None):
     """Run ``n`` counters through the RTL generator; return the indices of rows differing from golden
-    (``z`` and both Threefry words, all 32 bits) and a description of the first one."""
+    (the 5 draws ``z`` and both Threefry words, all 32 bits) and a description of the first one."""
     from hw.dataflow import trace
     from hw.kernel.noise import NOISE_INPUTS, noise_stage
     from sim.datapath import run_datapath
@@ -163,19 +181,20 @@ def rtl_mismatches(n, simulator="verilator", seed=None):
     graph = trace(noise_stage, NOISE_INPUTS, static=("key",), uint32=("key", "ctr"))
     rtl = run_datapath(graph, "noise_dp", {"ctr": ctr}, {"key": key}, segment, simulator)
     with np.errstate(over="ignore"):
-        golden = noise_stage([key[segment, 0], key[segment, 1]], [ctr[:, k] for k in range(3)])
-    z = golden["z"][0].view(np.uint32)
+        golden = noise_stage([key[segment, 0], key[segment, 1]], [ctr[:, k] for k in range(2)])
+    z = np.stack(golden["z"], axis=1).view(np.uint32)
     bits = np.stack(golden["bits"], axis=1)
-    bad = np.nonzero((rtl["z"][:, 0] != z) | np.any(rtl["bits"] != bits, axis=1))[0]
+    bad = np.nonzero(np.any(rtl["z"] != z, axis=1) | np.any(rtl["bits"] != bits, axis=1))[0]
     first = "" if not len(bad) else (
         f"first: ctr {ctr[bad[0]]} key {key[segment[bad[0]]]} rtl {rtl['z'][bad[0]]} {rtl['bits'][bad[0]]} "
-        f"golden {z[bad[0]]:#x} {bits[bad[0]]}")
+        f"golden {z[bad[0]]} {bits[bad[0]]}")
     return bad, first
 
 
 def synth_lines():
-    """Yosys xcup LUT / FF / DSP / CARRY8 of the generator datapath, of its Threefry part and of a
-    stage's whole in-stage sampler (4 channels: noise, u = clip(nominal + sigma * eps)): markdown."""
+    """Yosys xcup LUT / FF / DSP / BRAM36 / CARRY8 of the generator datapath (5 draws), of its
+    Threefry part and of a stage's whole in-stage sampler (4 channels: u = clip(nominal + sigma *
+    eps), one Threefry call): markdown."""
     from hw.dataflow import Datapath, trace
     from hw.emit import write_verilog
     from hw.kernel.noise import NOISE_INPUTS, noise_stage
@@ -184,17 +203,19 @@ def synth_lines():
 
     out_dir = Path(__file__).resolve().parent.parent / "build" / "synth" / "verilog" / "noise"
     threefry_only = lambda key, ctr: {"bits": noise_stage(key, ctr)["bits"]}
-    sampler = lambda key, ctr, u, sp: {"u": sampled_input(key, ctr, u, sp)}
+    sampler = lambda key, ctr, nominal, sp: {"u": sampled_input(key, ctr, nominal, sp)}
     graphs = {"noise_dp": trace(noise_stage, NOISE_INPUTS, static=("key",), uint32=("key", "ctr")),
               "noise_threefry_dp": trace(threefry_only, NOISE_INPUTS, static=("key",), uint32=("key", "ctr")),
-              "sampler4_dp": trace(sampler, {"key": 2, "ctr": 2, "u": 4, "sp": 12}, static=("key", "sp"),
+              "sampler4_dp": trace(sampler, {"key": 2, "ctr": 2, "nominal": 4, "sp": 12}, static=("key", "sp"),
                                    uint32=("key", "ctr"))}
-    lines = ["| datapath | LUTs | FFs | DSPs | CARRY8 (equiv.) | LUT levels | latency (cycles) |", "|---|---:|---:|---:|---:|---:|---:|"]
+    lines = ["| datapath | LUTs | FFs | DSPs | BRAM36 | CARRY8 (equiv.) | LUT levels | latency (cycles) |",
+             "|---|---:|---:|---:|---:|---:|---:|---:|"]
     for name, graph in graphs.items():
         datapath = Datapath(graph)
         path = write_verilog(datapath, name, out_dir)
         r = synthesize([SynthUnit((path,), name)], mode="flat")
-        lines.append(f"| {name} | {r['luts']:,} | {r['ffs']:,} | {r['dsps']} | {r['carry8_equiv']} | {r['logic_levels']} | {datapath.latency} |")
+        lines.append(f"| {name} | {r['luts']:,} | {r['ffs']:,} | {r['dsps']} | {r['bram36']} | {r['carry8_equiv']} | "
+                     f"{r['logic_levels']} | {datapath.latency} |")
     return lines + ["", f"tool: {r['tool']}"]
 
 
@@ -204,12 +225,12 @@ def main(argv=None):
     parser.add_argument("--seed", type=int, default=0, help="first of the two seeds drawn")
     parser.add_argument("--synth", action="store_true", help="synthesise the generator (Yosys, xcu55c) instead")
     parser.add_argument("--rtl", type=int, metavar="N", help="check N counters RTL vs golden instead")
-    parser.add_argument("--fit", action="store_true", help="refit the Gaussian correction polynomial instead")
+    parser.add_argument("--designs", action="store_true", help="exact properties of the candidate constructions instead")
     parser.add_argument("--simulator", default="verilator", choices=("verilator", "icarus"))
     args = parser.parse_args(argv)
     start = time.perf_counter()
-    if args.fit:
-        print("\n".join(fit_lines()))
+    if args.designs:
+        print("\n".join(design_lines()))
         return 0
     if args.rtl is not None:
         bad, first = rtl_mismatches(args.rtl, args.simulator)

@@ -8,11 +8,11 @@ guarantee.
 """
 
 from .graph import Graph, Node, CORE_OPS, LOGIC_OPS, INT_OPS
-from .trace import Traced, TraceError, trace, where, rotl, as_float, as_uint
+from .trace import Traced, TraceError, trace, where, rotl, as_float, as_uint, lookup
 from .compile import Datapath, schedule
 from .modulo import UNIT_KINDS, ModuloSchedule, check_budget, ii_bound, modulo_schedule, parse_budget
 from .fold import FoldedDatapath
 
-__all__ = ["Graph", "Node", "Traced", "TraceError", "trace", "where", "rotl", "as_float", "as_uint",
+__all__ = ["Graph", "Node", "Traced", "TraceError", "trace", "where", "rotl", "as_float", "as_uint", "lookup",
            "Datapath", "schedule", "CORE_OPS", "LOGIC_OPS", "INT_OPS", "UNIT_KINDS", "ModuloSchedule",
            "check_budget", "parse_budget", "ii_bound", "modulo_schedule", "FoldedDatapath"]

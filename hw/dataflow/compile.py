@@ -18,10 +18,14 @@ an output is folded to the canonical NaN when compiled. uint32 outputs are bits,
 Integer operations (:data:`~hw.dataflow.graph.INT_OPS`) are plain logic: wires (constant shifts and
 rotates, bit reinterpretations), one LUT level (``xor``/``iand``/``ior``) or a 32-bit adder ending in
 a register (``iadd``, :data:`~hw.dataflow.graph.INT_LATENCY`), delay-balanced like the cores.
+A table lookup (``rom``) is an ``amaranth.lib.memory.Memory`` used as a ROM with one synchronous
+read port (one cycle, like ``iadd``), so Yosys may map it to block RAM (or LUTs when that is
+smaller); only the bit columns that vary between entries are stored (:func:`rom_read`).
 """
 
 from amaranth.hdl import Cat, Const, Module, Mux, Signal, Value
 from amaranth.lib import data, wiring
+from amaranth.lib.memory import Memory
 from amaranth.lib.wiring import In, Out
 
 from hw.fp import is_nan_bits, make_core, resolve_latency
@@ -29,7 +33,7 @@ from hw.fp.float32 import CANONICAL_NAN, unpack
 
 from .graph import CORE_OPS, FLOAT_OPS, INT_LATENCY
 
-__all__ = ["Datapath", "schedule", "may_carry_noncanonical_nan"]
+__all__ = ["Datapath", "schedule", "may_carry_noncanonical_nan", "rom_read"]
 
 
 def may_carry_noncanonical_nan(graph):
@@ -37,8 +41,8 @@ def may_carry_noncanonical_nan(graph):
 
     Float-core results (``add``, ``sub``, ``mul``) cannot; inputs can (the host sends any bits);
     ``neg`` can (it flips the sign of a NaN too, canonical or not); ``where`` can when either choice
-    can; a constant can when it is a non-canonical NaN; ``as_float`` can (any bits). 1-bit and
-    uint32 values are ``False``.
+    can; a constant can when it is a non-canonical NaN; ``as_float`` can (any bits); a float32
+    ``rom`` can when one of its entries is a non-canonical NaN. 1-bit and uint32 values are ``False``.
     """
     flags = []
     for node in graph.nodes:
@@ -50,9 +54,39 @@ def may_carry_noncanonical_nan(graph):
             flags.append(bool(is_nan_bits(node.value)) and node.value != CANONICAL_NAN)
         elif node.op == "where":
             flags.append(flags[node.args[1]] or flags[node.args[2]])
+        elif node.op == "rom":
+            flags.append(any(bool(is_nan_bits(v)) and v != CANONICAL_NAN for v in node.value))
         else:
             raise AssertionError(node.op)
     return flags
+
+
+def rom_read(m, node, index, domain="sync"):
+    """The value of ``rom`` node ``node`` read at ``index`` (a 32-bit value; its low ``k`` bits
+    address the ``2^k`` entries): a Memory with one read port in ``domain`` (``"sync"``: one cycle,
+    ``"comb"``: none, for a static index in the folded datapath).
+
+    Only the bit columns that differ between entries are stored (a float table of magnitudes, for
+    example, has a constant sign bit); the constant columns are wires to 0 or 1."""
+    entries = node.value
+    varying = 0
+    for v in entries:
+        varying |= v ^ entries[0]
+    columns = [b for b in range(32) if varying >> b & 1]
+    data_out = [Const(entries[0] >> b & 1, 1) for b in range(32)]
+    if columns:
+        packed = [sum((v >> b & 1) << j for j, b in enumerate(columns)) for v in entries]
+        memory = Memory(shape=len(columns), depth=len(entries), init=packed)
+        m.submodules[f"rom_{node.index}"] = memory
+        port = memory.read_port(domain=domain)
+        address_bits = (len(entries) - 1).bit_length()
+        if address_bits:
+            m.d.comb += port.addr.eq(index[:address_bits])
+        for j, b in enumerate(columns):
+            data_out[b] = port.data[j]
+    value = Signal(32, name=f"n{node.index}_rom")
+    m.d.comb += value.eq(Cat(*data_out))
+    return value
 
 
 def schedule(graph, latencies):
@@ -270,6 +304,8 @@ class Datapath(wiring.Component):
                 value[node.index] = args[0].rotate_left(node.value)
             elif node.op in ("as_float", "as_uint"):
                 value[node.index] = args[0]
+            elif node.op == "rom":                 # synchronous read port (INT_LATENCY)
+                value[node.index] = rom_read(m, node, args[0])
             else:
                 raise AssertionError(node.op)
         drive_outputs(m, self, tap, lambda out, group, k: self._nan_guard(m, out, f"{group}_{k}"))

@@ -33,8 +33,9 @@ Hardware, per the schedule:
   quadrotor rollout stage at budget (1, 1, 1) needs 4,677 bits this way, 52,101 with one delay line
   per unit output (each as long as the unit's longest-lived value).
 - Logic and integer operations are dedicated logic on tapped values, reading them on the cycle the
-  latest appears (``iadd`` ends in a register, one cycle, as in the spatial compiler), and stored
-  like any value.
+  latest appears (``iadd`` ends in a register, one cycle, as in the spatial compiler; a ``rom`` is
+  the spatial compiler's ROM, :func:`~hw.dataflow.compile.rom_read`, its synchronous read port the
+  cycle, or a combinational port when its index is static), and stored like any value.
 
 NaN policy as the spatial compiler's (:func:`~hw.dataflow.compile.may_carry_noncanonical_nan`): an
 output that can carry a NaN other than ``0x7FC00000`` (an input passed through, ``-x``, a ``where``
@@ -47,7 +48,7 @@ from amaranth.lib import wiring
 from hw.fp import make_core, resolve_latency
 from hw.fp.float32 import CANONICAL_NAN, unpack
 
-from .compile import datapath_members, drive_outputs, drive_valid, nan_guarded_outputs
+from .compile import datapath_members, drive_outputs, drive_valid, nan_guarded_outputs, rom_read
 from .graph import CORE_OPS, INT_LATENCY
 from .modulo import UNIT_KINDS, modulo_schedule
 
@@ -277,9 +278,12 @@ class FoldedDatapath(wiring.Component):
             elif node.op != "input":
                 at = s.issue[i]
                 args = [live[a] if at is None else read(a, at) for a in node.args]
-                live[i] = Signal(1 if node.is_bool else 32, name=f"n{i}_{node.op}", reset_less=True)
-                domain = m.d.sync if at is not None and INT_LATENCY.get(node.op) else m.d.comb
-                domain += live[i].eq(self._logic(node, args))
+                if node.op == "rom":
+                    live[i] = rom_read(m, node, args[0], "comb" if at is None else "sync")
+                else:
+                    live[i] = Signal(1 if node.is_bool else 32, name=f"n{i}_{node.op}", reset_less=True)
+                    domain = m.d.sync if at is not None and INT_LATENCY.get(node.op) else m.d.comb
+                    domain += live[i].eq(self._logic(node, args))
             store(i)
         for (kind, u, k), (srcs, rows) in self._ports.items():   # operand multiplexers
             operand = units[kind, u][k]

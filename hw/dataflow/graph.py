@@ -14,11 +14,15 @@ LOGIC_OPS = ("neg", "and", "or", "not", "where")
 #: amount, 1..31): ``iadd`` (mod 2^32), ``xor``, ``iand``, ``ior``, ``shl``, ``shr`` (logical),
 #: ``rotl``, and the bit reinterpretations ``as_float`` (uint32 -> float32) and ``as_uint``
 #: (float32 -> uint32), which are wires. Constant shifts and rotates are wires too; ``xor``/``iand``/
-#: ``ior`` are one LUT level. ``where`` also selects between two uint32 values.
-INT_OPS = ("iadd", "xor", "iand", "ior", "shl", "shr", "rotl", "as_float", "as_uint")
+#: ``ior`` are one LUT level. ``where`` also selects between two uint32 values. ``rom`` reads a
+#: constant table (``value``: its entries as a tuple of uint32 bit patterns, a power-of-two count
+#: ``2^k``; ``is_int``: uint32 entries, else float32) at the low ``k`` bits of its uint32 operand:
+#: a ROM with a synchronous read port (:func:`~hw.dataflow.trace.lookup`).
+INT_OPS = ("iadd", "xor", "iand", "ior", "shl", "shr", "rotl", "as_float", "as_uint", "rom")
 #: Cycles of the integer operations that are registered (the rest take none): a 32-bit adder
-#: ends in a register, so a chain of ARX rounds is one adder plus one XOR per cycle.
-INT_LATENCY = {"iadd": 1}
+#: ends in a register, so a chain of ARX rounds is one adder plus one XOR per cycle; a ROM's read
+#: port is synchronous (its data register is the block RAM's output register).
+INT_LATENCY = {"iadd": 1, "rom": 1}
 
 
 @dataclass(frozen=True)
@@ -31,7 +35,8 @@ class Node:
     op : "input", "const", one of :data:`CORE_OPS`, :data:`LOGIC_OPS` or :data:`INT_OPS`.
     args : operand node indices, in order (``where``: condition, then, else).
     is_bool : 1-bit result (comparisons, logic on them) rather than float32.
-    value : the input's name, the constant's uint32 bit pattern, or a shift/rotate amount.
+    value : the input's name, the constant's uint32 bit pattern, a shift/rotate amount, or a ROM's
+        entries (tuple of uint32 bit patterns).
     static : for inputs, whether the value stays constant while the datapath runs (runtime
         parameters): static inputs need no delay-balancing registers.
     source : ``file:line`` of the model code that created the node.

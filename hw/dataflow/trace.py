@@ -12,6 +12,8 @@ are bitwise, ``<<``/``>>`` shift by a constant, :func:`rotl` rotates by a consta
 or ``np.uint32`` operand of a uint32 operation is a uint32 constant. Mixing float32 and uint32 in one
 operation is a :class:`TraceError`: reinterpret the bits explicitly with :func:`as_float` /
 :func:`as_uint`. The golden model runs the same code on numpy uint32 arrays (wrapping, no warnings).
+:func:`lookup` reads a constant table (uint32 or float32 entries, a power-of-two count) at a uint32
+index: numpy indexing in the golden model, a ROM in hardware.
 """
 
 import os
@@ -21,7 +23,7 @@ import numpy as np
 
 from .graph import Graph
 
-__all__ = ["Traced", "TraceError", "trace", "where", "rotl", "as_float", "as_uint"]
+__all__ = ["Traced", "TraceError", "trace", "where", "rotl", "as_float", "as_uint", "lookup", "table_bits"]
 
 _HERE = os.path.dirname(os.path.abspath(__file__))
 
@@ -66,7 +68,7 @@ def _unsupported(what):
     def method(self, *args):
         raise TraceError(f"unsupported operation '{what}' at {_model_source()}: the datapath has "
                          "+, -, *, comparisons, &, |, ~, unary - and where() only "
-                         "(uint32: + ^ & | << >> rotl as_float)")
+                         "(uint32: + ^ & | << >> rotl as_float lookup)")
     return method
 
 
@@ -265,6 +267,44 @@ def as_uint(x):
             raise TraceError(f"as_uint() of a {x.dtype} value at {_model_source()}: needs float32")
         return Traced(x.graph, x.graph.add("as_uint", (x.index,), is_int=True, source=_model_source()))
     return np.asarray(x, dtype=np.float32).view(np.uint32)
+
+
+def table_bits(table):
+    """A :func:`lookup` table as ``(bits, is_int)``: a tuple of uint32 bit patterns, and whether the
+    entries are uint32 (else float32). ``TraceError`` for any other dtype, a count that is not a power
+    of two (1 .. 2^16) or a table that is not one-dimensional."""
+    array = np.asarray(table)
+    if array.dtype not in (np.uint32, np.float32) or array.ndim != 1:
+        raise TraceError(f"lookup table must be a 1-D numpy uint32 or float32 array, not {array.dtype} "
+                         f"of shape {array.shape} at {_model_source()}")
+    n = len(array)
+    if n < 1 or n > 1 << 16 or n & (n - 1):
+        raise TraceError(f"lookup table needs a power-of-two number of entries in 1..65536, not {n} "
+                         f"at {_model_source()}")
+    return tuple(int(v) for v in array.view(np.uint32)), array.dtype == np.uint32
+
+
+def lookup(table, index):
+    """``table[index mod len(table)]``: a constant table read at a uint32 index.
+
+    ``table``: 1-D numpy uint32 or float32 array, a power-of-two length ``2^k`` (1 .. 65536); the
+    result has its dtype. Only the low ``k`` bits of ``index`` address it (mod ``2^k``, so golden
+    and hardware agree on every index). Golden: numpy indexing. Hardware: a ROM with a synchronous
+    read port, one cycle (the ``rom`` node, :data:`~hw.dataflow.graph.INT_LATENCY`).
+    """
+    if isinstance(table, Traced) or (isinstance(table, (list, tuple)) and any(isinstance(v, Traced) for v in table)):
+        raise TraceError(f"lookup() of a traced table at {_model_source()}: the table must be a constant array")
+    bits, is_int = table_bits(table)
+    if isinstance(index, Traced):
+        if not index.is_int:
+            raise TraceError(f"lookup() at a {index.dtype} index at {_model_source()}: the index must be uint32")
+        node = index.graph.add("rom", (index.index,), is_int=is_int, value=bits, source=_model_source())
+        return Traced(index.graph, node)
+    index = np.asarray(index)
+    if index.dtype != np.uint32:
+        raise TraceError(f"lookup() at a {index.dtype} index at {_model_source()}: the index must be uint32")
+    table = np.asarray(table)
+    return table[index & np.uint32(len(table) - 1)]
 
 
 def trace(fn, inputs, static=(), uint32=()):

@@ -2,7 +2,7 @@
 
 The sampled input of rollout ``i`` at step ``t``, channel ``c`` is
 
-    eps = noise(seed, batch, i, t, c)                 (:mod:`hw.kernel.noise`, one draw per channel)
+    eps = noise(seed, batch, i, t, c)                 (:mod:`hw.kernel.noise`; one call, all channels)
     v   = nominal[t][c] + sigma[c] * eps              (float32 mul, then float32 add)
     v   = where(v < u_min[c], u_min[c], v)            (clip by compare and select)
     u   = where(u_max[c] < v, u_max[c], v)
@@ -30,7 +30,7 @@ import numpy as np
 
 from hw.dataflow import trace, where
 
-from .noise import noise
+from .noise import noise_step
 
 __all__ = ["sampled_input", "sampled_rollout_stage_fn", "trace_sampled_stage", "sampled_inputs",
            "sampled_input_groups", "sampling_register_names"]
@@ -56,8 +56,8 @@ def sampled_input(key, ctr, nominal, sp):
     i, t = ctr
     sigma, lo, hi = sp[:nu], sp[nu:2 * nu], sp[2 * nu:3 * nu]
     u = []
-    for c in range(nu):
-        v = nominal[c] + sigma[c] * noise(seed, batch, i, t, np.uint32(c))
+    for c, eps in enumerate(noise_step(seed, batch, i, t, nu)):
+        v = nominal[c] + sigma[c] * eps
         v = where(v < lo[c], lo[c], v)
         u.append(where(hi[c] < v, hi[c], v))
     return u
