@@ -7,8 +7,12 @@ distinct float32 value: the generator has 4,096 of them), the extreme draws, and
 Pearson correlation between neighbouring seeds, batches, rollouts, steps and channels.
 
 ``--synth`` instead synthesises with Yosys for the xcu55c (``hw.synth``, flat, out of context): the
-generator's datapath (one Threefry call, its 5 draws), its Threefry-2x32-20 part alone (``bits``
-outputs) and a stage's whole 4-channel sampler (u = clip(nominal + sigma * eps)).
+generator's datapath (one Threefry call, its 5 draws; ``noise4_dp``: the 4 a quadrotor stage uses),
+its Threefry-2x32-20 part alone (``bits`` outputs) and a stage's whole 4-channel sampler (u =
+clip(nominal + sigma * eps)); ``--units`` picks some.
+
+``--ecp5 UNIT`` instead implements one of them on ECP5 (Yosys ``synth_ecp5`` + nextpnr-ecp5, out of
+context, ``--seeds``): LUT4, DP16KD, MULT18 and fmax.
 
 ``--designs`` instead prints the exact distribution properties (no sampling) of the Gaussian
 constructions considered: table inversion of a b-bit uniform (b = 10, 12, 14; the generator uses
@@ -18,7 +22,8 @@ the numbers behind ``hw.kernel.noise``'s choice.
 ``--rtl N`` instead streams N counters (5 draws each) through the generator's datapath on
 ``--simulator`` (default Verilator) and compares every output bit-exact with the golden model.
 
-Usage: ``python bench/noise_stats.py [--draws N] [--seed S] [--synth] [--designs] [--rtl N [--simulator S]]``;
+Usage: ``python bench/noise_stats.py [--draws N] [--seed S] [--synth [--units U ..]] [--ecp5 UNIT [--seeds K]]
+[--designs] [--rtl N [--simulator S]]``;
 prints a markdown table.
 """
 
@@ -191,32 +196,56 @@ def rtl_mismatches(n, simulator="verilator", seed=None):
     return bad, first
 
 
-def synth_lines():
-    """Yosys xcup LUT / FF / DSP / BRAM36 / CARRY8 of the generator datapath (5 draws), of its
-    Threefry part and of a stage's whole in-stage sampler (4 channels: u = clip(nominal + sigma *
-    eps), one Threefry call): markdown."""
-    from hw.dataflow import Datapath, trace
-    from hw.emit import write_verilog
-    from hw.kernel.noise import NOISE_INPUTS, noise_stage
+def _unit_graphs():
+    """name -> graph of the synthesised units: the generator (5 draws of one call), the generator as a
+    4-channel stage uses it, its Threefry part, and a stage's whole 4-channel sampler."""
+    from hw.dataflow import trace
+    from hw.kernel.noise import NOISE_INPUTS, noise_stage, noise_step
     from hw.kernel.sampling import sampled_input
+
+    threefry_only = lambda key, ctr: {"bits": noise_stage(key, ctr)["bits"]}
+    four = lambda key, ctr: {"z": noise_step(*key, *ctr, 4)}
+    sampler = lambda key, ctr, nominal, sp: {"u": sampled_input(key, ctr, nominal, sp)}
+    kw = dict(static=("key",), uint32=("key", "ctr"))
+    return {"noise_dp": trace(noise_stage, NOISE_INPUTS, **kw), "noise4_dp": trace(four, NOISE_INPUTS, **kw),
+            "noise_threefry_dp": trace(threefry_only, NOISE_INPUTS, **kw),
+            "sampler4_dp": trace(sampler, {"key": 2, "ctr": 2, "nominal": 4, "sp": 12}, static=("key", "sp"),
+                                 uint32=("key", "ctr"))}
+
+
+def _unit_verilog(name):
+    """The unit's flat Verilog (cores inside) under build/synth/verilog/noise and its datapath."""
+    from hw.dataflow import Datapath
+    from hw.emit import write_verilog
+    datapath = Datapath(_unit_graphs()[name])
+    out_dir = Path(__file__).resolve().parent.parent / "build" / "synth" / "verilog" / "noise"
+    return write_verilog(datapath, name, out_dir), datapath
+
+
+def synth_lines(names=None):
+    """Yosys xcup LUT / FF / DSP / BRAM36 / CARRY8 of the units of :func:`_unit_graphs`: markdown."""
     from hw.synth import SynthUnit, synthesize
 
-    out_dir = Path(__file__).resolve().parent.parent / "build" / "synth" / "verilog" / "noise"
-    threefry_only = lambda key, ctr: {"bits": noise_stage(key, ctr)["bits"]}
-    sampler = lambda key, ctr, nominal, sp: {"u": sampled_input(key, ctr, nominal, sp)}
-    graphs = {"noise_dp": trace(noise_stage, NOISE_INPUTS, static=("key",), uint32=("key", "ctr")),
-              "noise_threefry_dp": trace(threefry_only, NOISE_INPUTS, static=("key",), uint32=("key", "ctr")),
-              "sampler4_dp": trace(sampler, {"key": 2, "ctr": 2, "nominal": 4, "sp": 12}, static=("key", "sp"),
-                                   uint32=("key", "ctr"))}
     lines = ["| datapath | LUTs | FFs | DSPs | BRAM36 | CARRY8 (equiv.) | LUT levels | latency (cycles) |",
              "|---|---:|---:|---:|---:|---:|---:|---:|"]
-    for name, graph in graphs.items():
-        datapath = Datapath(graph)
-        path = write_verilog(datapath, name, out_dir)
+    for name in names or _unit_graphs():
+        path, datapath = _unit_verilog(name)
         r = synthesize([SynthUnit((path,), name)], mode="flat")
         lines.append(f"| {name} | {r['luts']:,} | {r['ffs']:,} | {r['dsps']} | {r['bram36']} | {r['carry8_equiv']} | "
                      f"{r['logic_levels']} | {datapath.latency} |")
     return lines + ["", f"tool: {r['tool']}"]
+
+
+def ecp5_lines(name, seeds=1):
+    """LUT4 / FF / DP16KD / MULT18 / fmax of one unit on ECP5 (``hw.synth.implement``, out of context): markdown."""
+    from hw.synth.implement import implement_design
+    path, _ = _unit_verilog(name)
+    r = implement_design((path,), name, seeds=seeds)
+    if not r["fits"]:
+        return [f"{name}: does not fit: {r['message']}"]
+    return ["| unit | LUT4 | FF | DP16KD | MULT18 | fmax median (MHz) | best | seeds |", "|---|---:|---:|---:|---:|---:|---:|---:|",
+            f"| {name} | {r['lut4']:,} | {r['ff']:,} | {r['dp16kd']} | {r['mult18']} | {r['fmax_mhz']} | "
+            f"{r['fmax_best_mhz']} | {seeds} |", "", f"critical path: {r['critical_path']}", f"tool: {r['tool']}"]
 
 
 def main(argv=None):
@@ -224,6 +253,10 @@ def main(argv=None):
     parser.add_argument("--draws", type=int, default=10_000_000)
     parser.add_argument("--seed", type=int, default=0, help="first of the two seeds drawn")
     parser.add_argument("--synth", action="store_true", help="synthesise the generator (Yosys, xcu55c) instead")
+    parser.add_argument("--units", nargs="+", help="with --synth: only these units (noise_dp, noise4_dp, "
+                        "noise_threefry_dp, sampler4_dp)")
+    parser.add_argument("--ecp5", metavar="UNIT", help="implement one unit on ECP5 (nextpnr) instead")
+    parser.add_argument("--seeds", type=int, default=1, help="with --ecp5: placement seeds")
     parser.add_argument("--rtl", type=int, metavar="N", help="check N counters RTL vs golden instead")
     parser.add_argument("--designs", action="store_true", help="exact properties of the candidate constructions instead")
     parser.add_argument("--simulator", default="verilator", choices=("verilator", "icarus"))
@@ -237,8 +270,12 @@ def main(argv=None):
         print(f"{args.rtl:,} counters on {args.simulator}: {len(bad):,} rows differ from golden {first}"
               f"({time.perf_counter() - start:.1f} s)")
         return 0 if not len(bad) else 1
+    if args.ecp5:
+        print("\n".join(ecp5_lines(args.ecp5, args.seeds)))
+        print(f"\n{time.perf_counter() - start:.1f} s")
+        return 0
     if args.synth:
-        print("\n".join(synth_lines()))
+        print("\n".join(synth_lines(args.units)))
         print(f"\n{time.perf_counter() - start:.1f} s")
         return 0
     stats = noise_statistics(args.draws, args.seed)

@@ -157,8 +157,9 @@ def test_int_ops_are_plain_logic():
 
 
 def test_quick_statistics():
-    """200,000 draws; bounds about 5 standard errors. Fails at 6 Threefry rounds (seed correlation 0.07)
-    and on a table entry off by 5 % (KS 0.0066)."""
+    """200,000 draws; bounds about 5 standard errors. Seen failing on three broken generators: 6
+    Threefry rounds (neighbouring seeds correlated at 0.048), the table scaled by 1.01 (variance
+    1.021), draws 0 and 1 reading the same bits (neighbouring channels correlated at 0.33)."""
     stats = _bench().noise_statistics(200_000)
     n = stats["draws"]
     assert abs(stats["mean"]) < 5 / np.sqrt(n) and abs(stats["variance"] - 1) < 5 * np.sqrt(2 / n)

@@ -20,7 +20,8 @@ rotates, bit reinterpretations), one LUT level (``xor``/``iand``/``ior``) or a 3
 a register (``iadd``, :data:`~hw.dataflow.graph.INT_LATENCY`), delay-balanced like the cores.
 A table lookup (``rom``) is an ``amaranth.lib.memory.Memory`` used as a ROM with one synchronous
 read port (one cycle, like ``iadd``), so Yosys may map it to block RAM (or LUTs when that is
-smaller); only the bit columns that vary between entries are stored (:func:`rom_read`).
+smaller); the lookups of one table share one Memory, a read port each, and only the bit columns
+that vary between entries are stored (:func:`rom_read`).
 """
 
 from amaranth.hdl import Cat, Const, Module, Mux, Signal, Value
@@ -61,13 +62,16 @@ def may_carry_noncanonical_nan(graph):
     return flags
 
 
-def rom_read(m, node, index, domain="sync"):
+def rom_read(m, node, index, domain="sync", memories=None):
     """The value of ``rom`` node ``node`` read at ``index`` (a 32-bit value; its low ``k`` bits
-    address the ``2^k`` entries): a Memory with one read port in ``domain`` (``"sync"``: one cycle,
-    ``"comb"``: none, for a static index in the folded datapath).
+    address the ``2^k`` entries): a read port in ``domain`` (``"sync"``: one cycle, ``"comb"``:
+    none, for a static index in the folded datapath) of a Memory holding the table.
 
-    Only the bit columns that differ between entries are stored (a float table of magnitudes, for
-    example, has a constant sign bit); the constant columns are wires to 0 or 1."""
+    ``memories`` (a dict, one per datapath) shares one Memory between the lookups of one table,
+    each with its own read port: a dual-port block RAM then serves two lookups (the four channels of
+    a sampler need two copies of its table instead of four). Only the bit columns that differ
+    between entries are stored (a float table of magnitudes has a constant sign bit); the constant
+    columns are wires to 0 or 1."""
     entries = node.value
     varying = 0
     for v in entries:
@@ -75,10 +79,12 @@ def rom_read(m, node, index, domain="sync"):
     columns = [b for b in range(32) if varying >> b & 1]
     data_out = [Const(entries[0] >> b & 1, 1) for b in range(32)]
     if columns:
-        packed = [sum((v >> b & 1) << j for j, b in enumerate(columns)) for v in entries]
-        memory = Memory(shape=len(columns), depth=len(entries), init=packed)
-        m.submodules[f"rom_{node.index}"] = memory
-        port = memory.read_port(domain=domain)
+        memories = {} if memories is None else memories
+        if entries not in memories:
+            packed = [sum((v >> b & 1) << j for j, b in enumerate(columns)) for v in entries]
+            memories[entries] = Memory(shape=len(columns), depth=len(entries), init=packed)
+            m.submodules[f"rom_{node.index}"] = memories[entries]
+        port = memories[entries].read_port(domain=domain)
         address_bits = (len(entries) - 1).bit_length()
         if address_bits:
             m.d.comb += port.addr.eq(index[:address_bits])
@@ -246,6 +252,7 @@ class Datapath(wiring.Component):
         nodes = self.graph.nodes
         value = [None] * len(nodes)
         lines = {}
+        memories = {}                              # one ROM per distinct table, a read port per lookup
 
         def tap(producer, cycle):
             base = value[producer]
@@ -305,7 +312,7 @@ class Datapath(wiring.Component):
             elif node.op in ("as_float", "as_uint"):
                 value[node.index] = args[0]
             elif node.op == "rom":                 # synchronous read port (INT_LATENCY)
-                value[node.index] = rom_read(m, node, args[0])
+                value[node.index] = rom_read(m, node, args[0], memories=memories)
             else:
                 raise AssertionError(node.op)
         drive_outputs(m, self, tap, lambda out, group, k: self._nan_guard(m, out, f"{group}_{k}"))

@@ -175,6 +175,7 @@ class FoldedDatapath(wiring.Component):
             m.d.sync += phase.eq(Mux(phase == ii - 1, 0, phase + 1))
         live = [None] * len(nodes)            # per node, the signal carrying it on its ready cycle
         chains = {}
+        memories = {}                         # one ROM per distinct table, a read port per lookup
 
         def read(producer, cycle):
             node, j = self._source(producer, cycle)
@@ -279,7 +280,7 @@ class FoldedDatapath(wiring.Component):
                 at = s.issue[i]
                 args = [live[a] if at is None else read(a, at) for a in node.args]
                 if node.op == "rom":
-                    live[i] = rom_read(m, node, args[0], "comb" if at is None else "sync")
+                    live[i] = rom_read(m, node, args[0], "comb" if at is None else "sync", memories)
                 else:
                     live[i] = Signal(1 if node.is_bool else 32, name=f"n{i}_{node.op}", reset_less=True)
                     domain = m.d.sync if at is not None and INT_LATENCY.get(node.op) else m.d.comb
