@@ -20,8 +20,8 @@ rotates, bit reinterpretations), one LUT level (``xor``/``iand``/``ior``) or a 3
 a register (``iadd``, :data:`~hw.dataflow.graph.INT_LATENCY`), delay-balanced like the cores.
 A table lookup (``rom``) is an ``amaranth.lib.memory.Memory`` used as a ROM with one synchronous
 read port (one cycle, like ``iadd``), so Yosys may map it to block RAM (or LUTs when that is
-smaller); the lookups of one table share one Memory, a read port each, and only the bit columns
-that vary between entries are stored (:func:`rom_read`).
+smaller); two lookups of one table share one Memory (a read port each: block RAMs are
+dual-port), and only the bit columns that vary between entries are stored (:func:`rom_read`).
 """
 
 from amaranth.hdl import Cat, Const, Module, Mux, Signal, Value
@@ -62,14 +62,20 @@ def may_carry_noncanonical_nan(graph):
     return flags
 
 
+#: Read ports per ROM Memory: the block RAMs of both targets (xcup RAMB36E2/RAMB18E2, ECP5 DP16KD)
+#: are dual-port. With more ports on one Memory Yosys maps the table to LUTs instead (four lookups of
+#: the sampler's 2048 x 31-bit table: 0 block RAMs and 4,850 more LUTs than two Memories of two ports).
+ROM_READ_PORTS = 2
+
+
 def rom_read(m, node, index, domain="sync", memories=None):
     """The value of ``rom`` node ``node`` read at ``index`` (a 32-bit value; its low ``k`` bits
     address the ``2^k`` entries): a read port in ``domain`` (``"sync"``: one cycle, ``"comb"``:
     none, for a static index in the folded datapath) of a Memory holding the table.
 
-    ``memories`` (a dict, one per datapath) shares one Memory between the lookups of one table,
-    each with its own read port: a dual-port block RAM then serves two lookups (the four channels of
-    a sampler need two copies of its table instead of four). Only the bit columns that differ
+    ``memories`` (a dict, one per datapath) lets up to :data:`ROM_READ_PORTS` lookups of one table
+    share a Memory, a read port each: one dual-port block RAM serves two lookups (the four channels
+    of a sampler need two copies of its table instead of four). Only the bit columns that differ
     between entries are stored (a float table of magnitudes has a constant sign bit); the constant
     columns are wires to 0 or 1."""
     entries = node.value
@@ -80,11 +86,13 @@ def rom_read(m, node, index, domain="sync", memories=None):
     data_out = [Const(entries[0] >> b & 1, 1) for b in range(32)]
     if columns:
         memories = {} if memories is None else memories
-        if entries not in memories:
+        memory, ports = memories.get(entries, (None, ROM_READ_PORTS))
+        if ports == ROM_READ_PORTS:
             packed = [sum((v >> b & 1) << j for j, b in enumerate(columns)) for v in entries]
-            memories[entries] = Memory(shape=len(columns), depth=len(entries), init=packed)
-            m.submodules[f"rom_{node.index}"] = memories[entries]
-        port = memories[entries].read_port(domain=domain)
+            memory, ports = Memory(shape=len(columns), depth=len(entries), init=packed), 0
+            m.submodules[f"rom_{node.index}"] = memory
+        memories[entries] = memory, ports + 1
+        port = memory.read_port(domain=domain)
         address_bits = (len(entries) - 1).bit_length()
         if address_bits:
             m.d.comb += port.addr.eq(index[:address_bits])
@@ -252,7 +260,7 @@ class Datapath(wiring.Component):
         nodes = self.graph.nodes
         value = [None] * len(nodes)
         lines = {}
-        memories = {}                              # one ROM per distinct table, a read port per lookup
+        memories = {}                              # ROMs by table, two read ports each
 
         def tap(producer, cycle):
             base = value[producer]

@@ -175,7 +175,7 @@ class FoldedDatapath(wiring.Component):
             m.d.sync += phase.eq(Mux(phase == ii - 1, 0, phase + 1))
         live = [None] * len(nodes)            # per node, the signal carrying it on its ready cycle
         chains = {}
-        memories = {}                         # one ROM per distinct table, a read port per lookup
+        memories = {}                         # ROMs by table, two read ports each
 
         def read(producer, cycle):
             node, j = self._source(producer, cycle)
