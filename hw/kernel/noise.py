@@ -45,10 +45,16 @@ Construction
    (:data:`MAGNITUDES`: the 2048 of the upper half, as float32; the lower half is their mirror, so
    a draw is a table magnitude with a random sign bit). No float operation: one ROM read
    (:func:`~hw.dataflow.lookup`) and the sign as bit 31. Exact properties of the distribution:
-   mean 0 (symmetric), variance 1 - 3.1e-5 (the within-bin variance is lost), KS distance
-   1/8192 = 1.2e-4 to N(0, 1) (half a bin, the least any 4096-value distribution reaches), and the
-   tails end at +-:data:`TAIL_END` = 3.7392 (E[Z | Z > Phi^-1(4095/4096)]; a true normal exceeds it
-   with probability 1.8e-4). Latency 27 cycles (26 Threefry, 1 ROM read).
+   mean 0 (symmetric), variance 1 - 3.1e-5 (the within-bin variance is lost), KS distance 1.5e-4
+   to N(0, 1) (at the last bin, whose mean lies off its probability midpoint; half a bin, 1.2e-4,
+   is the least any 4096-value distribution reaches), and the tails end at +-:data:`TAIL_END` =
+   3.7392 (E[Z | Z > Phi^-1(4095/4096)]; a true normal exceeds it with probability 1.8e-4).
+   ``bench/noise_stats.py --designs`` compares: 10 bits (512 entries) KS 6.1e-4, tails 3.37;
+   14 bits (8192) 3.8e-5, 4.08; four 8-bit uniforms summed through a quantile table 1.3e-3 (two
+   draws per call); the plain CLT of four 16-bit uniforms 7.4e-3. Latency 27 cycles (26 Threefry,
+   1 ROM read). Hardware: the 2048 x 31-bit table (the sign column is constant) is a ROM with a
+   synchronous read port, two lookups per copy (dual-port block RAM), so a 4-channel stage holds two
+   copies: 4 RAMB36 on the xcu55c, no float core and no DSP in the generator.
 """
 
 from statistics import NormalDist
