@@ -23,7 +23,7 @@ import numpy as np
 
 from .graph import Graph
 
-__all__ = ["Traced", "TraceError", "trace", "where", "rotl", "as_float", "as_uint", "lookup", "table_bits"]
+__all__ = ["Traced", "TraceError", "trace", "where", "rotl", "as_float", "as_uint", "lookup"]
 
 _HERE = os.path.dirname(os.path.abspath(__file__))
 
@@ -269,10 +269,9 @@ def as_uint(x):
     return np.asarray(x, dtype=np.float32).view(np.uint32)
 
 
-def table_bits(table):
-    """A :func:`lookup` table as ``(bits, is_int)``: a tuple of uint32 bit patterns, and whether the
-    entries are uint32 (else float32). ``TraceError`` for any other dtype, a count that is not a power
-    of two (1 .. 2^16) or a table that is not one-dimensional."""
+def _checked_table(table):
+    """A :func:`lookup` table as a numpy array; ``TraceError`` for a dtype other than uint32 or
+    float32, a count that is not a power of two (1 .. 2^16) or a table that is not one-dimensional."""
     array = np.asarray(table)
     if array.dtype not in (np.uint32, np.float32) or array.ndim != 1:
         raise TraceError(f"lookup table must be a 1-D numpy uint32 or float32 array, not {array.dtype} "
@@ -281,7 +280,7 @@ def table_bits(table):
     if n < 1 or n > 1 << 16 or n & (n - 1):
         raise TraceError(f"lookup table needs a power-of-two number of entries in 1..65536, not {n} "
                          f"at {_model_source()}")
-    return tuple(int(v) for v in array.view(np.uint32)), array.dtype == np.uint32
+    return array
 
 
 def lookup(table, index):
@@ -294,16 +293,17 @@ def lookup(table, index):
     """
     if isinstance(table, Traced) or (isinstance(table, (list, tuple)) and any(isinstance(v, Traced) for v in table)):
         raise TraceError(f"lookup() of a traced table at {_model_source()}: the table must be a constant array")
-    bits, is_int = table_bits(table)
+    table = _checked_table(table)
     if isinstance(index, Traced):
         if not index.is_int:
             raise TraceError(f"lookup() at a {index.dtype} index at {_model_source()}: the index must be uint32")
-        node = index.graph.add("rom", (index.index,), is_int=is_int, value=bits, source=_model_source())
+        bits = tuple(int(v) for v in table.view(np.uint32))
+        node = index.graph.add("rom", (index.index,), is_int=table.dtype == np.uint32, value=bits,
+                               source=_model_source())
         return Traced(index.graph, node)
     index = np.asarray(index)
     if index.dtype != np.uint32:
         raise TraceError(f"lookup() at a {index.dtype} index at {_model_source()}: the index must be uint32")
-    table = np.asarray(table)
     return table[index & np.uint32(len(table) - 1)]
 
 
