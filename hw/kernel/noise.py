@@ -38,8 +38,9 @@ Construction
    Crush-resistant (BigCrush); 20 keeps its safety margin and matches the published known-answer
    vectors (``tests/test_noise.py`` checks them): 32 adders and 20 XORs per call (plus 5 adders
    and 2 XORs on the static key schedule), 26 cycles. No multiplier (Philox needs 32x32 -> 64 bit
-   products). Measured at 200,000 draws (``bench/noise_stats.py`` with fewer rounds): 6 rounds
-   leave neighbouring seeds correlated at 0.07, 7 rounds at 0.007; 20 rounds keep a wide margin.
+   products). Measured at 200,000 draws (``bench/noise_stats.py``'s statistics with fewer rounds):
+   6 rounds leave neighbouring seeds, batches and rollouts correlated at 0.05, 7 and 8 rounds still
+   some neighbours at 0.01 (5 standard errors); 20 rounds keep a wide margin.
 2. Gaussian: inversion of a 12-bit uniform by a table. The 4096 equal-probability bins of N(0, 1)
    (edges ``Phi^-1(k / 4096)``) each map to their conditional mean ``E[Z | Z in bin]``
    (:data:`MAGNITUDES`: the 2048 of the upper half, as float32; the lower half is their mirror, so
