@@ -454,9 +454,9 @@ FOLDED = ArrayConfig(pipelines=2, horizon=2, stage_size=2, max_rollouts=6, model
                      fold=Fold(addsub=4, mul=4, cmp=0))
 
 
-# 8 + 8 units: II = 3 and a datapath latency of 74, so the loop L = 75 needs no padding at all.
+# 5 + 4 units: II = 5 and a datapath latency of 74, so the loop L = 75 needs no padding at all.
 FOLDED_UNPADDED = ArrayConfig(pipelines=2, horizon=2, stage_size=2, max_rollouts=6, model="double_integrator",
-                              fold=Fold(addsub=8, mul=8, cmp=0))
+                              fold=Fold(addsub=5, mul=4, cmp=0))
 
 
 @pytest.fixture(scope="module")
@@ -521,17 +521,17 @@ def test_folded_schedule_cycles_formula(folded_bench):
     """Folded: starts on different phases (idle cycles before start) wait 0 .. ii-1 cycles for the
     datapaths' phase, and the last cost comes exactly when the formula says, for N = 1, 5, NMAX."""
     built = folded_bench.built
-    assert (built.ii, built.loop_cycles, built.timing.slots) == (6, 84, 14)
+    assert (built.ii, built.loop_cycles, built.timing.slots) == (6, 90, 15)    # 4 + 3 units of 4 + 4 at II 6
     assert array_timing(FOLDED) == built.timing              # the figures without building the array
     seen = check_schedule_cycles(folded_bench, FOLDED, [(1, 0), (5, 1), (FOLDED.max_rollouts, 3), (2, 2)])
     assert len({wait for _, wait, _ in seen}) >= 3
 
 
 def test_folded_unpadded_loop_schedule_cycles():
-    """A folded stage whose loop needs no padding (L = latency + 1 is a multiple of II = 3): golden,
+    """A folded stage whose loop needs no padding (L = latency + 1 is a multiple of II = 5): golden,
     and the cycles the formula's, for starts on different phases."""
     bench = Bench(MODEL, FOLDED_UNPADDED)
-    assert (bench.built.ii, bench.built.loop_cycles, bench.built.rollout_latency) == (3, 75, 74)
+    assert (bench.built.ii, bench.built.loop_cycles, bench.built.rollout_latency) == (5, 75, 74)
     seen = check_schedule_cycles(bench, FOLDED_UNPADDED, [(6, 0), (3, 1)])
     assert len({wait for _, wait, _ in seen}) >= 2
 
