@@ -54,7 +54,7 @@ class RolloutStage(wiring.Component):
     latency : int, the datapath's latency in cycles.
     nx, nu, n_params : state, input and parameter counts.
     stage_size : S.
-    rollouts_per_pipeline : R, rollouts one pipeline holds (the bank holds R x S words).
+    rollouts_per_pipeline : R, rollouts one pipeline holds (the bank holds R x 2^slice_bits(S) words).
     ii : int, the datapath's initiation interval (1: spatial; see the module docstring).
     pipelines : P for on-chip sampling (the datapath also has ports ``key``, ``ctr``, ``sp``), or
         ``None`` (host sampling).
