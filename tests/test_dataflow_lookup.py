@@ -4,10 +4,11 @@ every entry: amaranth.sim (spatial and folded), Verilator and Icarus, and Verila
 
 import numpy as np
 import pytest
-from amaranth.sim import Simulator
 
 from hw.dataflow import Datapath, FoldedDatapath, TraceError, as_uint, lookup, trace
 from hw.fp import CANONICAL_NAN
+
+from datapath_sim import simulate_datapath
 
 RNG = np.random.default_rng(11)
 #: 64 float32 entries with the awkward ones: -0, +-inf, a subnormal, a quiet and a non-canonical NaN.
@@ -100,33 +101,6 @@ def test_rom_is_one_registered_cycle_and_guarded_when_a_nan_can_pass():
     assert Datapath(clean).nan_guarded_outputs == ()
 
 
-def _simulate(dp, streamed, static):
-    """Outputs of ``dp`` under amaranth.sim, one input set every ``ii`` cycles from reset (1 for the
-    spatial datapath), the static groups held: group -> (N, k) uint32."""
-    ii, n = getattr(dp, "ii", 1), len(next(iter(streamed.values())))
-    out = {g: [] for g in dp.graph.outputs}
-
-    async def bench(ctx):
-        for g, v in static.items():
-            ctx.set(getattr(dp, g), [int(w) for w in v])
-        for cycle in range(n * ii + dp.latency + 1):
-            feed = cycle % ii == 0 and cycle // ii < n
-            if feed:
-                for g, v in streamed.items():
-                    ctx.set(getattr(dp, g), [int(w) for w in v[cycle // ii]])
-            ctx.set(dp.i_valid, int(feed))
-            if ctx.get(dp.o_valid):
-                for g in out:
-                    out[g].append(list(ctx.get(getattr(dp, g))))
-            await ctx.tick()
-
-    sim = Simulator(dp)
-    sim.add_clock(1e-6)
-    sim.add_testbench(bench)
-    sim.run()
-    return {g: np.array(v, dtype=np.uint32) for g, v in out.items()}
-
-
 def _check(rtl, golden, what):
     for g in golden:
         bad = np.nonzero(np.any(rtl[g] != golden[g], axis=1))[0]
@@ -140,7 +114,7 @@ def test_every_entry_amaranth_sim(budget):
     x, k, p, segment = _vectors(512)
     graph = _graph()
     dp = Datapath(graph) if budget is None else FoldedDatapath(graph, budget, ii=3)
-    rtl = _simulate(dp, {"x": x, "k": k}, {"p": p[2]})
+    rtl = simulate_datapath(dp, {"x": x, "k": k}, {"p": p[2]})
     _check(rtl, _golden(x, k, p, np.full(len(k), 2)), "amaranth.sim")
 
 

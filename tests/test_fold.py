@@ -2,7 +2,6 @@
 
 import numpy as np
 import pytest
-from amaranth.sim import Simulator
 
 from hw.dataflow import FoldedDatapath, check_budget, ii_bound, modulo_schedule, trace, where
 from hw.dataflow.modulo import KIND_OF
@@ -11,6 +10,8 @@ from hw.kernel import DoubleIntegrator, Quadrotor, rollout_stage_fn, terminal_st
 from hw.kernel.golden import eval_stage
 
 from sim.stage_check import stage_mismatches
+
+from datapath_sim import simulate_datapath
 
 assert_no_flush_to_zero()
 
@@ -109,35 +110,6 @@ def _tiny(x, p):
     return {"y": [where(hit, a, b) * b, -x[2], x[1]], "z": [b - a]}
 
 
-def _simulate(dp, streamed, static):
-    """Outputs of ``dp`` under amaranth.sim, one input set every ``dp.ii`` cycles: group -> (N, k) uint32."""
-    n = len(next(iter(streamed.values())))
-    out = {g: [] for g in dp.graph.outputs}
-
-    async def bench(ctx):
-        for g, v in static.items():
-            ctx.set(getattr(dp, g), [int(w) for w in v])
-        fed = 0
-        for cycle in range(n * dp.ii + dp.latency + 1):
-            if cycle % dp.ii == 0 and fed < n:
-                for g, v in streamed.items():
-                    ctx.set(getattr(dp, g), [int(w) for w in v[fed]])
-                ctx.set(dp.i_valid, 1)
-                fed += 1
-            else:
-                ctx.set(dp.i_valid, 0)
-            if ctx.get(dp.o_valid):
-                for g in out:
-                    out[g].append(list(ctx.get(getattr(dp, g))))
-            await ctx.tick()
-
-    sim = Simulator(dp)
-    sim.add_clock(1e-6)
-    sim.add_testbench(bench)
-    sim.run()
-    return {g: np.array(v, dtype=np.uint32) for g, v in out.items()}
-
-
 @pytest.mark.parametrize("units, ii", [((1, 1, 1), None), ((2, 1, 1), None), ((3, 2, 2), None), ((3, 2, 2), 5)])
 def test_tiny_graph_amaranth_sim(units, ii):
     """Bit-exact, at the resource bound and at a larger II (as the array folds its terminal stage)."""
@@ -151,7 +123,7 @@ def test_tiny_graph_amaranth_sim(units, ii):
     x = rng.normal(0, 2, size=(40, 3)).astype(np.float32).view(np.uint32)
     x[::7, 1] = 0x7FA00001                                            # a signalling NaN passed through
     p = np.array([0.5], dtype=np.float32).view(np.uint32)
-    rtl = _simulate(dp, {"x": x}, {"p": p})
+    rtl = simulate_datapath(dp, {"x": x}, {"p": p})
     golden = eval_stage(_tiny, x=x, p=p)
     assert dp.nan_guarded_outputs == (("y", 1), ("y", 2))
     assert dp.interleave > 1                                          # sets really overlap in flight
@@ -223,5 +195,5 @@ def test_integer_ops_folded_amaranth_sim():
     with np.errstate(over="ignore"):
         golden = np.stack([np.asarray(v).view(np.uint32) if np.asarray(v).dtype == np.float32 else v
                            for v in _all_int_ops([x[:, 0], x[:, 1]], [k[:, 0], k[:, 1]])["y"]], axis=1)
-    rtl = _simulate(dp, {"x": x.view(np.uint32), "k": k}, {})
+    rtl = simulate_datapath(dp, {"x": x.view(np.uint32), "k": k}, {})
     np.testing.assert_array_equal(rtl["y"], golden)
