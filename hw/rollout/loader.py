@@ -6,8 +6,12 @@ gets the nu inputs of step k * S + s at address (j, s) (:class:`~.interfaces.Ban
 is taken on its S-th cycle (``i_u.ready`` high then; the source holds the payload meanwhile, as a
 stream source must), so a beat takes S cycles and the banks need no wide word: each stage reads
 one iteration's nu words, not S x nu behind an S-to-1 multiplexer (on the ECP5, S = 25 made that
-a 3,200-bit funnel from 89 block RAMs that nextpnr could not route). With S = 1, ready is always
-high. ``loaded`` counts the beats taken since the last ``rewind`` (N announced) or ``consume`` (the
+a 3,200-bit funnel from 89 block RAMs that nextpnr could not route). The iterations after the
+first come from a shift register per stage ((S - 1) x nu words, loaded from the payload on the
+beat's first cycle, one iteration shifted out per cycle), not from an S-to-1 multiplexer over the
+payload: every register bit reads one payload bit or its neighbour's, where the multiplexer made
+a 3,200-to-128-bit funnel (4,113 LUT4 at S = 25, nu = 4, the widest nets of the folded ECP5
+array). With S = 1, ready is always high. ``loaded`` counts the beats taken since the last ``rewind`` (N announced) or ``consume`` (the
 batch finished); a beat is written while ``loaded < n``. A beat with no room is dropped in one
 cycle (ready high) and flagged on ``overflow``, or on ``refused`` while ``lock`` is high.
 
@@ -95,8 +99,17 @@ class InputLoader(wiring.Component):
                      self.refused.eq(self.i_u.valid & self.lock)]
         local = Signal(len(self.bank.addr) - len(s), name="local_index")    # load_j as the address wants it
         m.d.comb += local.eq(load_j)
-        m.d.comb += [self.bank.we.eq(accept), self.bank.addr.eq(Cat(s, local)),
-                     self.bank.data.eq(Cat(*(word if S == 1 else word.word_select(s, width) for word in slices)))]
+        m.d.comb += [self.bank.we.eq(accept), self.bank.addr.eq(Cat(s, local))]
+        if S == 1:
+            m.d.comb += self.bank.data.eq(Cat(*slices))
+        else:                                           # iteration s: the payload's at s = 0, then the shift register's
+            words = []
+            for k, word in enumerate(slices):
+                rest = Signal((S - 1) * width, name=f"rest{k}", reset_less=True)
+                with m.If(accept):
+                    m.d.sync += rest.eq(Mux(s == 0, word[width:], rest[width:]))
+                words.append(Mux(s == 0, word[:width], rest[:width]))
+            m.d.comb += self.bank.data.eq(Cat(*words))
         with m.If(self.rewind | self.consume):
             m.d.sync += [loaded.eq(0), load_q.eq(0), load_j.eq(0)]
             if S > 1:
