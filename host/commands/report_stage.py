@@ -40,7 +40,7 @@ def run(args):
             print(f"{args.model} {stage} stage folded onto {units} units: {cores} float ops ({ops})")
             print(f"  II {rep['ii']} cycles (bound {rep['ii_bound']}), latency {rep['latency_cycles']} cycles, "
                   f"interleave {rep['interleave']} sets")
-            print(f"  operand muxes {rep['mux_bits']} bits, select tables {rep['select_bits']} bits, "
+            print(f"  operand muxes {rep['mux_bits']} bits, selects {rep['select_bits']} bits, "
                   f"storage {rep['storage_bits']} bits, core latencies {rep['core_latencies']}")
             continue
         print(f"{args.model} {stage} stage: {cores} float cores ({ops})")

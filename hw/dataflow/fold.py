@@ -18,7 +18,10 @@ Hardware, per the schedule:
 - Per unit: one core (an ``addsub`` unit is an ``add`` core whose ``b`` sign a constant table flips
   for ``sub``: IEEE ``a - b`` is ``a + (-b)``, NaNs canonical either way; a ``cmp`` unit holds one
   core per comparison the graph uses, its result picked by phase). Each operand port has a
-  multiplexer over the values the unit reads, its select a constant table indexed by the unit's phase.
+  multiplexer over the values the unit reads: an AND-OR, each value gated by the OR of the unit's
+  phase bits on which the port reads it (the phase is one-hot, so no select is encoded: on ECP5 a
+  binary select built from the phase bits cost the (8, 8, 1) quadrotor terminal 10,266 LUT4,
+  3,113 PFUMX and 1,491 L6MUX21, the AND-OR 6,557 / 764 / 54, cores included).
   A unit of latency ``L >= 1`` registers its operands after the multiplexers and holds a core of
   latency ``L - 1``: the unit's latency (so the schedule) is unchanged, and the multiplexer is
   timed to its own register instead of in series with the core's first section (on ECP5, the
@@ -46,6 +49,9 @@ NaN policy as the spatial compiler's (:func:`~hw.dataflow.compile.may_carry_nonc
 output that can carry a NaN other than ``0x7FC00000`` (an input passed through, ``-x``, a ``where``
 of one) gets a combinational NaN guard; a NaN constant on an output becomes the canonical NaN.
 """
+
+import operator
+from functools import reduce
 
 from amaranth.hdl import Cat, Const, Module, Mux, Signal, Value
 from amaranth.lib import wiring
@@ -83,7 +89,8 @@ class FoldedDatapath(wiring.Component):
     latency : int, cycles from an input set to its outputs.
     interleave : int, input sets in flight at once, ``ceil(latency / ii)``.
     mux_bits : int, data inputs of the operand multiplexers (bits, summed over ports with > 1 source).
-    select_bits : int, bits of the constant select/op tables (``ii`` rows).
+    select_bits : int, the multiplexers' enable terms (one per data input of a port with > 1
+        source, and per comparison of a multi-op ``cmp`` unit) plus the ``sub`` flags' ``ii`` rows.
     units_used : dict kind -> units the schedule uses (a unit it never uses is not built).
     storage_bits : int, register bits holding live values (the valid line not included).
     schedule : :class:`~hw.dataflow.modulo.ModuloSchedule`.
@@ -107,12 +114,12 @@ class FoldedDatapath(wiring.Component):
         width = lambda i: 1 if graph.nodes[i].is_bool else 32
         self.storage_bits = sum(d * width(i) for i, d in self._depth.items())
         self.mux_bits = sum(32 * len(srcs) for srcs, _ in self._ports.values() if len(srcs) > 1)
-        sel = lambda n: max(n - 1, 0).bit_length()
         used = set(u for u in s.unit if u is not None)
         self.units_used = {kind: sum(1 for k, _ in used if k == kind) for kind in UNIT_KINDS}
-        self.select_bits = s.ii * (sum(sel(len(srcs)) for srcs, _ in self._ports.values())
-                                   + self.units_used["addsub"]                   # the sub flag
-                                   + self.units_used["cmp"] * sel(len(self._cmp_ops())))
+        cmp_ops = len(self._cmp_ops())
+        self.select_bits = (sum(len(srcs) for srcs, _ in self._ports.values() if len(srcs) > 1)
+                            + s.ii * self.units_used["addsub"]                     # the sub flag
+                            + self.units_used["cmp"] * (cmp_ops if cmp_ops > 1 else 0))
         self.nan_guarded_outputs = nan_guarded_outputs(graph)
         super().__init__(datapath_members(graph))
 
@@ -217,14 +224,17 @@ class FoldedDatapath(wiring.Component):
                                      for b in range(width))))
             return sig
 
-        def select(target, sel, values):
-            """``target`` = ``values[sel]``, the last value also for any select beyond."""
-            with m.Switch(sel):
-                for j, v in enumerate(values[:-1]):
-                    with m.Case(j):
-                        m.d.comb += target.eq(v)
-                with m.Default():
-                    m.d.comb += target.eq(values[-1])
+        def select(target, rows, values, owner):
+            """``target`` = ``values[rows[p]]`` on ``owner``'s phase ``p`` (0 where ``rows[p]`` is
+            ``None``): an AND-OR of each value with the OR of its phase bits. The phase is one-hot,
+            so at most one term is on; no select is encoded and decoded (a binary select built from
+            the phase bits and a ``Switch`` on it cost the (8, 8, 1) terminal 2.3x the LUT4)."""
+            phase = ring(owner)
+            terms = []
+            for j, value in enumerate(values):
+                on = Cat(*(phase[p] for p, row in enumerate(rows) if row == j)).any()
+                terms.append(value & on.replicate(len(value)))
+            m.d.comb += target.eq(reduce(operator.or_, terms))
 
         def store(i):
             """Capture node ``i`` once per ``ii`` cycles, on its ready phase, into its chain."""
@@ -290,9 +300,8 @@ class FoldedDatapath(wiring.Component):
                     for i in range(len(nodes)):
                         if s.unit[i] == (kind, u):
                             rows[(s.issue[i] + lat) % ii] = cmp_ops.index(nodes[i].op)
-                    sel = table(f"cmp{u}_op", max(len(outs) - 1, 1).bit_length(), rows, (kind, u))
                     z = Signal(name=f"cmp{u}_z")
-                    select(z, sel, outs)
+                    select(z, rows, outs, (kind, u))
                     results[kind, u] = z
         for node in nodes:                    # values, in topological order, and their storage
             i = node.index
@@ -316,8 +325,7 @@ class FoldedDatapath(wiring.Component):
             if len(values) == 1:
                 m.d.comb += operand.eq(values[0])
             elif values:
-                sel = table(f"{kind}{u}_{'ab'[k]}_sel", (len(values) - 1).bit_length(), rows, (kind, u))
-                select(operand, sel, values)
+                select(operand, rows, values, (kind, u))
         drive_outputs(m, self, read, lambda out, group, k: Mux(unpack(out).is_nan, CANONICAL_NAN, out))
         drive_valid(m, self)
         return m
