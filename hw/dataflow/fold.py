@@ -149,8 +149,11 @@ class FoldedDatapath(wiring.Component):
         return (producer, -1) if r is None or cycle == r else (producer, (cycle - r - 1) // self.ii)
 
     def _plan_ports(self):
-        """(kind, unit, operand) -> (source keys, source index per phase or ``None`` when idle)."""
-        s, ports = self.schedule, {}
+        """(kind, unit, operand) -> (source keys, source index per phase or ``None`` when idle).
+
+        A unit's results read on the cycle they appear are one source, the unit's output, whichever
+        node they belong to (keyed by the first such node): one multiplexer input, not one per node."""
+        s, ports, on_output = self.schedule, {}, {}
         for kind, units in s.budget.items():
             for u in range(units):
                 for k in range(2):
@@ -163,6 +166,8 @@ class FoldedDatapath(wiring.Component):
             for k, a in enumerate(node.args):
                 srcs, table = ports[kind, u, k]
                 key = self._source(a, t)
+                if key[1] < 0 and s.unit[a] is not None:
+                    key = on_output.setdefault(s.unit[a], key)
                 if key not in srcs:
                     srcs.append(key)
                 table[t % s.ii] = srcs.index(key)
