@@ -229,15 +229,27 @@ class FoldedDatapath(wiring.Component):
                                      for b in range(width))))
             return sig
 
+        def on_phases(name, phases, owner):
+            """A register high exactly on ``owner``'s phases ``phases``: loaded from the phase bits
+            one cycle before (so a phase bit drives a few such registers, each driving its own
+            gates, not every gate read on that phase: as direct enables, the phase bits of the
+            (6, 6, 1) quadrotor were its most congested nets, 16,173 of 95,164 units of router2
+            overuse on 146 nets)."""
+            if ii == 1:
+                return Const(1, 1)
+            phase = ring(owner)
+            reg = Signal(name=name, init=int(0 in phases))
+            m.d.sync += reg.eq(Cat(*(phase[(p - 1) % ii] for p in phases)).any())
+            return reg
+
         def select(target, rows, values, owner):
             """``target`` = ``values[rows[p]]`` on ``owner``'s phase ``p`` (0 where ``rows[p]`` is
-            ``None``): an AND-OR of each value with the OR of its phase bits. The phase is one-hot,
-            so at most one term is on; no select is encoded and decoded (a binary select built from
+            ``None``): an AND-OR of each value with its own enable register (:func:`on_phases`).
+            At most one enable is on; no select is encoded and decoded (a binary select built from
             the phase bits and a ``Switch`` on it cost the (8, 8, 1) terminal 2.3x the LUT4)."""
-            phase = ring(owner)
             terms = []
             for j, value in enumerate(values):
-                on = Cat(*(phase[p] for p, row in enumerate(rows) if row == j)).any()
+                on = on_phases(f"{target.name}_en{j}", [p for p, row in enumerate(rows) if row == j], owner)
                 terms.append(value & on.replicate(len(value)))
             m.d.comb += target.eq(reduce(operator.or_, terms))
 
@@ -247,7 +259,7 @@ class FoldedDatapath(wiring.Component):
                 return
             width = len(live[i])
             regs = [Signal(width, name=f"n{i}_s{j}", reset_less=True) for j in range(self._depth[i])]
-            with m.If(ring(self._owner[i])[s.ready[i] % ii]):
+            with m.If(on_phases(f"n{i}_we", [s.ready[i] % ii], self._owner[i])):
                 m.d.sync += [dst.eq(src) for dst, src in zip(regs, [live[i]] + regs[:-1])]
             chains[i] = regs
 
