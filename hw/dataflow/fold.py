@@ -11,15 +11,17 @@ Hardware, per the schedule:
 - The phase ``0 .. ii-1``, free running from reset. An input set may enter (``i_valid``) only
   on a cycle where the phase is 0, i.e. ``k * ii`` cycles after reset; its outputs leave together,
   with ``o_valid``, :attr:`latency` cycles later. The phase is one-hot, and each unit has its own
-  copy (``<unit>_phase``, ``ii`` flip-flops rotating; ``phase`` for values no unit reads): a phase
-  bit enables the storage registers of one unit and drives its select tables, so no phase decode
-  fans out over the whole datapath (the (8, 8, 1) quadrotor array with one shared binary counter
-  had decode nets of 800-2,300 loads, the most congested nets nextpnr reported).
+  copy (``<unit>_phase``, ``ii`` flip-flops rotating; ``phase`` for values no unit reads), so no
+  phase decode fans out over the whole datapath (the (8, 8, 1) quadrotor array with one shared
+  binary counter had decode nets of 800-2,300 loads, the most congested nets nextpnr reported).
+  The phase bits load only enable registers, one per multiplexer input and per storage chain
+  (``<port>_en<j>``, ``n<i>_we``: high on the phases it is used, loaded from the phase bits one
+  cycle early), and each enable drives its own gates.
 - Per unit: one core (an ``addsub`` unit is an ``add`` core whose ``b`` sign a constant table flips
   for ``sub``: IEEE ``a - b`` is ``a + (-b)``, NaNs canonical either way; a ``cmp`` unit holds one
   core per comparison the graph uses, its result picked by phase). Each operand port has a
-  multiplexer over the values the unit reads: an AND-OR, each value gated by the OR of the unit's
-  phase bits on which the port reads it (the phase is one-hot, so no select is encoded: on ECP5 a
+  multiplexer over the values the unit reads: an AND-OR, each value gated by its enable register
+  (at most one is on, so no select is encoded: on ECP5 a
   binary select built from the phase bits cost the (8, 8, 1) quadrotor terminal 10,266 LUT4,
   3,113 PFUMX and 1,491 L6MUX21, the AND-OR 6,557 / 764 / 54, cores included).
   A unit of latency ``L >= 1`` registers its operands after the multiplexers and holds a core of
