@@ -222,15 +222,6 @@ class FoldedDatapath(wiring.Component):
             node, j = self._source(producer, cycle)
             return live[node] if j < 0 else chains[node][j]
 
-        def table(name, width, rows, owner):
-            """A constant table indexed by ``owner``'s phase (``None`` rows: don't care, 0): bit b is
-            the OR of the phase bits whose row has bit b."""
-            sig = Signal(width, name=name)
-            phase = ring(owner)
-            m.d.comb += sig.eq(Cat(*(Cat(*(phase[p] for p, row in enumerate(rows) if row and row >> b & 1)).any()
-                                     for b in range(width))))
-            return sig
-
         def on_phases(name, phases, owner):
             """A register high exactly on ``owner``'s phases ``phases``: loaded from the phase bits
             one cycle before (so a phase bit drives a few such registers, each driving its own
@@ -238,7 +229,7 @@ class FoldedDatapath(wiring.Component):
             (6, 6, 1) quadrotor were its most congested nets, 16,173 of 95,164 units of router2
             overuse on 146 nets)."""
             if ii == 1:
-                return Const(1, 1)
+                return Const(int(0 in phases), 1)
             phase = ring(owner)
             reg = Signal(name=name, init=int(0 in phases))
             m.d.sync += reg.eq(Cat(*(phase[(p - 1) % ii] for p in phases)).any())
@@ -292,7 +283,8 @@ class FoldedDatapath(wiring.Component):
                 continue                      # a unit the schedule never uses is not built
             lat = s.unit_latency[kind]
             if kind == "addsub":
-                flip = table(f"addsub{u}_sub", 1, self._phase_rows(kind, u, lambda op: op == "sub"), (kind, u))
+                subs = self._phase_rows(kind, u, lambda op: op == "sub")
+                flip = on_phases(f"addsub{u}_sub", [p for p, row in enumerate(subs) if row], (kind, u))
                 core = self._core_factory("add", lat - (lat > 0))
                 m.submodules[f"addsub{u}"] = core
                 operands(core, lat, f"addsub{u}", a, Cat(b[:31], b[31] ^ flip))

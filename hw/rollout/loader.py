@@ -6,13 +6,12 @@ gets the nu inputs of step k * S + s at address (j, s) (:class:`~.interfaces.Ban
 is taken on its S-th cycle (``i_u.ready`` high then; the source holds the payload meanwhile, as a
 stream source must), so a beat takes S cycles and the banks need no wide word: each stage reads
 one iteration's nu words, not S x nu behind an S-to-1 multiplexer (on the ECP5, S = 25 made that
-a 3,200-bit funnel from 89 block RAMs that nextpnr could not route). The iterations after the
-first come from a shift register per stage ((S - 1) x nu words, loaded from the payload on the
-beat's first cycle, one iteration shifted out per cycle), not from an S-to-1 multiplexer over the
-payload: every register bit reads one payload bit or its neighbour's, where the multiplexer made
-a 3,200-to-128-bit funnel (4,113 LUT4 at S = 25, nu = 4, the widest nets of the folded ECP5
-array). With S = 1, ready is always high. ``loaded`` counts the beats taken since the last ``rewind`` (N announced) or ``consume`` (the
-batch finished); a beat is written while ``loaded < n``. A beat with no room is dropped in one
+a 3,200-bit funnel from 89 block RAMs that nextpnr could not route). Nor does the loader select
+the iteration from the payload: iteration 0 is the payload's, the others come from a shift
+register per stage ((S - 1) x nu words, loaded on the beat's first cycle, one iteration shifted
+out per cycle), every bit reading one payload bit or its neighbour's (the S-to-1 multiplexer it
+replaces was 4,113 LUT4 at S = 25, nu = 4). With S = 1, ready is always high. ``loaded`` counts
+the beats taken since the last ``rewind`` (N announced) or ``consume`` (the batch finished); a beat is written while ``loaded < n``. A beat with no room is dropped in one
 cycle (ready high) and flagged on ``overflow``, or on ``refused`` while ``lock`` is high.
 
 On-chip sampling (``beats_per_batch=1``): the batch is one beat, the nominal sequence, in the same
