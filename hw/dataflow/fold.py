@@ -17,7 +17,7 @@ Hardware, per the schedule:
   The phase bits load only enable registers, one per multiplexer input and per storage chain
   (``<port>_en<j>``, ``n<i>_we``: high on the phases it is used, loaded from the phase bits one
   cycle early), and each enable drives its own gates.
-- Per unit: one core (an ``addsub`` unit is an ``add`` core whose ``b`` sign a constant table flips
+- Per unit: one core (an ``addsub`` unit is an ``add`` core whose ``b`` sign a per-phase flag flips
   for ``sub``: IEEE ``a - b`` is ``a + (-b)``, NaNs canonical either way; a ``cmp`` unit holds one
   core per comparison the graph uses, its result picked by phase). Each operand port has a
   multiplexer over the values the unit reads: an AND-OR, each value gated by its enable register
