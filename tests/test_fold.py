@@ -54,6 +54,27 @@ def test_schedule_reaches_bound_and_is_legal(model_name, name, units):
     assert s.interleave == -(-s.latency // s.ii)
 
 
+@pytest.mark.parametrize("units", [(1, 1, 1), (5, 5, 1)])
+def test_storage_is_per_reader(units):
+    """Every unit reads stored values only from chains of its own, enabled by its own phase, and a
+    chain is as long as its reader's latest read needs (counted here from the schedule alone)."""
+    _, graph, _ = stage("quadrotor", "rollout")
+    dp = FoldedDatapath(graph, budget(units), DEFAULT_LATENCY)
+    s = dp.schedule
+    expected = {}
+    for node in graph.nodes:
+        if s.unit[node.index] is not None:
+            for a in node.args:
+                late = s.issue[node.index] - (s.ready[a] if s.ready[a] is not None else s.issue[node.index])
+                if late > 0:
+                    key = (a, s.unit[node.index])
+                    expected[key] = max(expected.get(key, 0), -(-late // s.ii))
+    assert {k: d for k, d in dp._depth.items() if k[1] != "out" and k[1][0] != "logic"} == expected
+    for (kind, u, _), (sources, _) in dp._ports.items():
+        for key, j in sources:
+            assert j < 0 or (key[1] == (kind, u) and dp._owner[key] == (kind, u) and j < dp._depth[key])
+
+
 # -- bad budgets -----------------------------------------------------------------------------------
 
 @pytest.mark.parametrize("bad, message", [

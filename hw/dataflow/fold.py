@@ -30,18 +30,21 @@ Hardware, per the schedule:
   quadrotor rollout at (1, 1, 1) and the cores' maximum latencies: 58 MHz with the multiplexer
   feeding the core directly). A register on the selects instead bought nothing there (54 MHz, and
   3,000 more LUT4, as Yosys no longer merges the phase decoder into the multiplexers).
-- Storage for live values: every value (unit result, input word, logic result) that is read after
-  the cycle it appears is captured in a chain of registers enabled once per ``ii`` cycles, on its
-  own phase (by the phase copy of the unit that produces it, else of the first unit that reads it);
-  entry ``j`` holds the value of the set that produced it ``j + 1`` strides ago, so a read
-  ``d >= 1`` cycles after the value appeared taps entry ``(d - 1) // ii``. A value living
-  ``d_last`` cycles costs ``ceil(d_last / ii)`` words: the registers of modulo variable expansion,
-  with taps fixed at compile time (no rotating addresses). At ``ii = 1`` this is exactly the spatial
-  compiler's delay line. Registers rather than ``amaranth.lib.memory``: every tapped value is read
-  by a fixed set of mux ports on fixed phases, and most chains are 1-3 words long, too short for a
-  memory to save anything over its addressing (see :attr:`storage_bits` for the count). The
-  quadrotor rollout stage at budget (1, 1, 1) needs 4,677 bits this way, 52,101 with one delay line
-  per unit output (each as long as the unit's longest-lived value).
+- Storage for live values, per reader: every value (unit result, input word, logic result) that a
+  unit reads after the cycle it appears is captured, for that unit, in a chain of registers enabled
+  once per ``ii`` cycles on the value's ready phase by that unit's own phase copy; entry ``j``
+  holds the value of the set that produced it ``j + 1`` strides ago, so a read ``d >= 1`` cycles
+  after the value appeared taps entry ``(d - 1) // ii``. A value its reader last reads ``d_last``
+  cycles late costs that reader ``ceil(d_last / ii)`` words: the registers of modulo variable
+  expansion, with taps fixed at compile time (no rotating addresses). Each logic op and the outputs
+  keep chains of their own the same way. Per reader, not one chain per value shared by every reader:
+  a unit's multiplexers then read only its own registers, and what crosses the datapath is each
+  producer's 32-bit result travelling once to each unit that reads it (the quadrotor rollout at
+  (5, 5, 1): 150 producer -> unit connections, against 307 with one chain per value shared by its
+  readers: 104 producer -> chain, 153 chain -> port, 50 live), for more bits (8,805 against 6,917
+  there, the cores at their maximum latencies; 5,221 against 4,677 at (1, 1, 1) and the defaults). Registers rather than
+  ``amaranth.lib.memory``: every tapped value is read on fixed phases, and most chains are 1-3 words
+  long, too short for a memory to save anything over its addressing (see :attr:`storage_bits`).
 - Logic and integer operations are dedicated logic on tapped values, reading them on the cycle the
   latest appears (``iadd`` ends in a register, one cycle, as in the spatial compiler; a ``rom`` is
   the spatial compiler's ROM, :func:`~hw.dataflow.compile.rom_read`, its synchronous read port the
@@ -114,7 +117,7 @@ class FoldedDatapath(wiring.Component):
         self._ports = self._plan_ports()
         self._owner = self._plan_owners()
         width = lambda i: 1 if graph.nodes[i].is_bool else 32
-        self.storage_bits = sum(d * width(i) for i, d in self._depth.items())
+        self.storage_bits = sum(d * width(i) for (i, _), d in self._depth.items())
         self.mux_bits = sum(32 * len(srcs) for srcs, _ in self._ports.values() if len(srcs) > 1)
         used = set(u for u in s.unit if u is not None)
         self.units_used = {kind: sum(1 for k, _ in used if k == kind) for kind in UNIT_KINDS}
@@ -128,27 +131,33 @@ class FoldedDatapath(wiring.Component):
     # -- planning (pure Python) ------------------------------------------------------------------
 
     def _plan_reads(self):
-        """(producer, cycle) of every operand read (core ops at issue, logic when evaluated) and output."""
+        """(producer, cycle, reader) of every operand read: core ops at issue (reader: their unit
+        ``(kind, u)``), logic and integer ops when evaluated (reader ``("logic", node)``), outputs at
+        the latency (reader ``"out"``)."""
         s, reads = self.schedule, []
         for node in self.graph.nodes:
             if s.issue[node.index] is not None:
-                reads += [(a, s.issue[node.index]) for a in node.args]
-        reads += [(i, self.latency) for idx in self.graph.outputs.values() for i in idx]
+                reader = s.unit[node.index] or ("logic", node.index)
+                reads += [(a, s.issue[node.index], reader) for a in node.args]
+        reads += [(i, self.latency, "out") for idx in self.graph.outputs.values() for i in idx]
         return reads
 
     def _plan_storage(self):
-        """producer -> chain length: ``ceil(d_last / ii)`` for a value last read ``d_last`` cycles late."""
+        """(producer, reader) -> chain length: ``ceil(d_last / ii)`` for a value that reader last
+        reads ``d_last`` cycles late (each reader keeps its own copy, see the module docstring)."""
         depth = {}
-        for producer, cycle in self._reads:
+        for producer, cycle, reader in self._reads:
             r = self.schedule.ready[producer]
             if r is not None and cycle > r:
-                depth[producer] = max(depth.get(producer, 0), -(-(cycle - r) // self.ii))
+                key = (producer, reader)
+                depth[key] = max(depth.get(key, 0), -(-(cycle - r) // self.ii))
         return depth
 
-    def _source(self, producer, cycle):
-        """Key of where ``producer``'s value is at ``cycle``: ``(node, -1)`` live, ``(node, j)`` chain entry j."""
+    def _source(self, producer, cycle, reader):
+        """Key of where ``reader`` finds ``producer``'s value at ``cycle``: ``(producer, -1)`` live,
+        ``((producer, reader), j)`` entry j of that reader's chain."""
         r = self.schedule.ready[producer]
-        return (producer, -1) if r is None or cycle == r else (producer, (cycle - r - 1) // self.ii)
+        return (producer, -1) if r is None or cycle == r else ((producer, reader), (cycle - r - 1) // self.ii)
 
     def _plan_ports(self):
         """(kind, unit, operand) -> (source keys, source index per phase or ``None`` when idle).
@@ -167,7 +176,7 @@ class FoldedDatapath(wiring.Component):
             t = s.issue[node.index]
             for k, a in enumerate(node.args):
                 srcs, table = ports[kind, u, k]
-                key = self._source(a, t)
+                key = self._source(a, t, (kind, u))
                 if key[1] < 0 and s.unit[a] is not None:
                     key = on_output.setdefault(s.unit[a], key)
                 if key not in srcs:
@@ -176,15 +185,11 @@ class FoldedDatapath(wiring.Component):
         return ports
 
     def _plan_owners(self):
-        """node -> the unit whose phase enables its storage chain: its own unit for a unit's
-        result, else the unit that reads it first (``None``: read by outputs only)."""
-        s, owner = self.schedule, {}
-        for node in sorted(self.graph.nodes, key=lambda n: -1 if s.issue[n.index] is None else s.issue[n.index]):
-            if s.unit[node.index] is not None:
-                owner[node.index] = s.unit[node.index]
-                for a in node.args:
-                    owner.setdefault(a, s.unit[node.index])
-        return {i: owner.get(i) for i in self._depth}
+        """(producer, reader) -> the unit whose phase enables that chain: the reading unit, so a
+        chain, its enable and the multiplexer it feeds sit together; for a logic op or the outputs
+        the producing unit (``None``: an input, read by no unit)."""
+        return {key: reader if reader != "out" and reader[0] != "logic" else self.schedule.unit[producer]
+                for key in self._depth for producer, reader in [key]}
 
     def _cmp_ops(self):
         return [op for op in UNIT_KINDS["cmp"] if op in self.graph.op_counts()]
@@ -218,9 +223,9 @@ class FoldedDatapath(wiring.Component):
         chains = {}
         memories = {}                         # ROMs by table, two read ports each
 
-        def read(producer, cycle):
-            node, j = self._source(producer, cycle)
-            return live[node] if j < 0 else chains[node][j]
+        def read(producer, cycle, reader):
+            key, j = self._source(producer, cycle, reader)
+            return live[key] if j < 0 else chains[key][j]
 
         def on_phases(name, phases, owner):
             """A register high exactly on ``owner``'s phases ``phases``: loaded from the phase bits
@@ -246,15 +251,21 @@ class FoldedDatapath(wiring.Component):
                 terms.append(value & on.replicate(len(value)))
             m.d.comb += target.eq(reduce(operator.or_, terms))
 
+        readers = {}
+        for producer, reader in self._depth:
+            readers.setdefault(producer, []).append(reader)
+
+        def reader_name(reader):
+            return reader if reader == "out" else f"l{reader[1]}" if reader[0] == "logic" else f"{reader[0]}{reader[1]}"
+
         def store(i):
-            """Capture node ``i`` once per ``ii`` cycles, on its ready phase, into its chain."""
-            if i not in self._depth:
-                return
-            width = len(live[i])
-            regs = [Signal(width, name=f"n{i}_s{j}", reset_less=True) for j in range(self._depth[i])]
-            with m.If(on_phases(f"n{i}_we", [s.ready[i] % ii], self._owner[i])):
-                m.d.sync += [dst.eq(src) for dst, src in zip(regs, [live[i]] + regs[:-1])]
-            chains[i] = regs
+            """Capture node ``i`` once per ``ii`` cycles, on its ready phase, into each reader's chain."""
+            for reader in readers.get(i, ()):
+                key, tag = (i, reader), f"n{i}_{reader_name(reader)}"
+                regs = [Signal(len(live[i]), name=f"{tag}_s{j}", reset_less=True) for j in range(self._depth[key])]
+                with m.If(on_phases(f"{tag}_we", [s.ready[i] % ii], self._owner[key])):
+                    m.d.sync += [dst.eq(src) for dst, src in zip(regs, [live[i]] + regs[:-1])]
+                chains[key] = regs
 
         def registered(name, value):
             reg = Signal(32, name=name, reset_less=True)
@@ -322,7 +333,7 @@ class FoldedDatapath(wiring.Component):
                 live[i] = results[s.unit[i]]
             elif node.op != "input":
                 at = s.issue[i]
-                args = [live[a] if at is None else read(a, at) for a in node.args]
+                args = [live[a] if at is None else read(a, at, ("logic", i)) for a in node.args]
                 if node.op == "rom":
                     live[i] = rom_read(m, node, args[0], "comb" if at is None else "sync", memories)
                 else:
@@ -337,7 +348,7 @@ class FoldedDatapath(wiring.Component):
                 m.d.comb += operand.eq(values[0])
             elif values:
                 select(operand, rows, values, (kind, u))
-        drive_outputs(m, self, read, lambda out, group, k: Mux(unpack(out).is_nan, CANONICAL_NAN, out))
+        drive_outputs(m, self, lambda i, cycle: read(i, cycle, "out"), lambda out, group, k: Mux(unpack(out).is_nan, CANONICAL_NAN, out))
         drive_valid(m, self)
         return m
 
