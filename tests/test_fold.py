@@ -1,5 +1,7 @@
 """The folding compiler: modulo schedule, bad budgets, and folded datapaths bit-exact against the golden model."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -52,6 +54,33 @@ def test_schedule_reaches_bound_and_is_legal(model_name, name, units):
         if node.op in KIND_OF:
             assert s.ready[node.index] == s.issue[node.index] + DEFAULT_LATENCY[node.op]
     assert s.interleave == -(-s.latency // s.ii)
+
+
+def _links(graph, s):
+    """(producer, reading unit) pairs of a schedule: a unit's result or a non-static node, read by a unit."""
+    return {(s.unit[a] or a, s.unit[n.index]) for n in graph.nodes if s.unit[n.index] is not None
+            for a in n.args if s.ready[a] is not None}
+
+
+@pytest.mark.parametrize("units", [(2, 2, 1), (5, 5, 1), (8, 8, 2)])
+@pytest.mark.parametrize("name", ["rollout", "terminal"])
+def test_binding_by_affinity(name, units):
+    """Fewer producer -> unit connections than the same issue cycles with each op on the lowest free
+    unit of its row."""
+    _, graph, _ = stage("quadrotor", name)
+    s = modulo_schedule(graph, budget(units), DEFAULT_LATENCY)
+    rows, lowest = {}, []
+    for node in graph.nodes:
+        if s.unit[node.index] is None:
+            lowest.append(None)
+            continue
+        kind = s.unit[node.index][0]
+        taken = rows.setdefault((kind, s.issue[node.index] % s.ii), set())
+        column = min(set(range(budget(units)[kind])) - taken)
+        taken.add(column)
+        lowest.append((kind, column))
+    ours, theirs = len(_links(graph, s)), len(_links(graph, dataclasses.replace(s, unit=tuple(lowest))))
+    assert ours < theirs if name == "rollout" else ours <= theirs     # greedy: no better on some terminals
 
 
 @pytest.mark.parametrize("units", [(1, 1, 1), (5, 5, 1)])

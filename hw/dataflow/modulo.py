@@ -11,6 +11,13 @@ topological order, each at the first cycle at or after its operands' arrival who
 ``cycle mod ii`` still has a free unit of its kind, reaches the resource bound
 ``ii = max_k ceil(ops_k / units_k)`` exactly (a kind has ``ii * units_k >= ops_k`` slots, and a free
 row is found within ``ii`` cycles).
+
+Binding: of the free units in that row, the op goes to the one already reading most of its
+operands' producers (a unit's result, an input word, a logic value; the lowest-numbered on a tie).
+Which unit takes an op does not change which rows are full, so the issue cycles are those of any
+binding; what it changes is the wiring, since every (producer, reading unit) pair is a 32-bit
+connection across the datapath (:mod:`.fold` keeps storage per reader): the quadrotor rollout at
+(5, 5, 1) has 126 such pairs, 150 with each op on the lowest free unit.
 """
 
 from dataclasses import dataclass
@@ -147,6 +154,7 @@ def modulo_schedule(graph, budget, latencies, ii=None):
         raise ValueError(f"Initiation interval must be an integer >= the resource bound {bound}, not {ii!r}")
     table = {kind: [[None] * units for _ in range(ii)] for kind, units in budget.items()}
     issue, unit, ready = [], [], []
+    reads = {}                                        # (kind, unit) -> the producers it reads so far
     for node in graph.nodes:
         issue.append(None)
         unit.append(None)
@@ -166,8 +174,12 @@ def modulo_schedule(graph, budget, latencies, ii=None):
         cycle = earliest
         while None not in table[kind][cycle % ii]:
             cycle += 1
-        column = table[kind][cycle % ii].index(None)
-        table[kind][cycle % ii][column] = node.index
+        row = table[kind][cycle % ii]
+        producers = {unit[a] or a for a in node.args if ready[a] is not None}
+        column = max((c for c, n in enumerate(row) if n is None),
+                     key=lambda c: (len(producers & reads.get((kind, c), set())), -c))
+        row[column] = node.index
+        reads.setdefault((kind, column), set()).update(producers)
         issue[-1], unit[-1] = cycle, (kind, column)
         ready.append(cycle + unit_latency[kind])
     outs = [ready[i] for idx in graph.outputs.values() for i in idx if ready[i] is not None]
