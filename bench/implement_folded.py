@@ -24,7 +24,9 @@ with a rollout and a terminal row (placed, or ``--yosys-only`` estimates, kept a
 terminal against the device, and the MPPI iteration time of N = 200 rollouts from the array's static
 schedule (:meth:`hw.rollout.timing.ArrayTiming.batch_cycles`, P = 1: about ``N * S * II``, a folded
 stage taking one rollout every ``S * II`` cycles) at the lower of the two datapaths' measured fmax.
-A terminal datapath is folded at the rollout's II, as the array folds it (:func:`hw.rollout.assemble.array_timing`).
+Both datapaths are folded as the array folds them (:func:`hw.rollout.assemble.array_timing`): at the
+array's II, the terminal at :func:`hw.rollout.assemble.terminal_ii` for ``--stage-size``, each on the
+units it needs at its II (:func:`hw.rollout.assemble.budget_at`).
 """
 
 import argparse
@@ -41,6 +43,7 @@ from hw.dataflow import parse_budget                        # noqa: E402
 from hw.dataflow.modulo import ii_bound                     # noqa: E402
 from hw.fp import MAX_LATENCY, OPS                          # noqa: E402
 from hw.kernel import get_model, trace_stages               # noqa: E402
+from hw.rollout.assemble import budget_at, terminal_ii     # noqa: E402
 from hw.rollout.timing import ArrayTiming                   # noqa: E402
 from hw.synth import ecp5                                   # noqa: E402
 from hw.synth.implement import IMPLEMENT_DIR, implement_design  # noqa: E402
@@ -68,7 +71,7 @@ def budget_tag(budget):
     return "spatial" if budget is None else "fold_" + "_".join(str(budget.get(k, 0)) for k in KINDS)
 
 
-def implement_stage(model_name, stage, budget, latency, device, seeds, timeout_s, yosys_only=False):
+def implement_stage(model_name, stage, budget, latency, device, seeds, timeout_s, yosys_only=False, stage_size=25):
     """:func:`implement_design` result of one stage datapath, with the fold's schedule figures.
 
     ``yosys_only``: only the per-module ``synth_ecp5`` estimate (the datapath's own logic once, each
@@ -78,11 +81,14 @@ def implement_stage(model_name, stage, budget, latency, device, seeds, timeout_s
     graphs = trace_stages(get_model(model_name))
     graph = graphs[0 if stage == "rollout" else 1]
     latencies = {op: MAX_LATENCY[op] for op in OPS} if latency == "max" else None
-    ii = None
-    if stage == "terminal" and budget is not None:   # as the array folds it: at the rollout stage's II
+    ii, units = None, budget
+    if budget is not None:          # as the array folds it: at its II (the terminal slower behind S > 1)
         ii = max(ii_bound(g, budget) for g in graphs[:2])
+        if stage == "terminal":
+            ii = terminal_ii(ii, stage_size, graph)
+        units = budget_at(budget, graph, ii)
     name = f"{model_name}_{stage}_{budget_tag(budget)}_lat{latency}" + (f"_ii{ii}" if ii else "")
-    datapath, library = hierarchical_datapath(graph, name, latencies=latencies, budget=budget, ii=ii)
+    datapath, library = hierarchical_datapath(graph, name, latencies=latencies, budget=units, ii=ii)
     files = library.write(IMPLEMENT_DIR / "verilog" / "folded" / name)
     wall = time.monotonic()
     if yosys_only:
@@ -147,8 +153,9 @@ def predict(rows, device, n=200, horizon=25, stage_size=25):
         total = {k: roll[k] + term[k] + glue[k] for k in ("lut4", "ff", "mult18", "dp16kd")}
         fmaxes = (roll.get("fmax_mhz"), term.get("fmax_mhz"))
         fmax = None if None in fmaxes else min(fmaxes)
+        slower = term["ii"] if term["ii"] > roll["ii"] else 0
         cycles = ArrayTiming(1, horizon, stage_size, roll["ii"], roll["latency_cycles"],
-                             term["latency_cycles"]).batch_cycles(n)
+                             term["latency_cycles"], terminal_ii=slower).batch_cycles(n)
         out.append({"budget": json.loads(budget), "core_latency": lat, "counts_from": source, "ii": roll["ii"],
                     **total, "lut4_pct": round(100 * total["lut4"] / device.lut4, 1),
                     "fits": all(total[k] <= getattr(device, k) for k in total), "fmax_mhz": fmax,
@@ -183,7 +190,7 @@ def main(argv=None):
         return 0
     jobs = [lambda: array_glue(args.model, args.horizon, args.stage_size, args.max_rollouts, args.device)] if args.glue \
         else [lambda b=b: implement_stage(args.model, args.stage, b, args.latency, args.device, args.seeds, args.timeout,
-                                              args.yosys_only)
+                                              args.yosys_only, args.stage_size)
               for b in args.budgets]
     for job in jobs:
         row = job()

@@ -18,7 +18,11 @@ from hw.kernel import DoubleIntegrator, ParamLayout, tree_sum
 from hw.kernel.golden import rollout_costs
 from hw.rollout import ERR_BUSY, ERR_OVERFLOW, ERR_START, ArrayDesign, assemble_array
 from hw.rollout.array import check_widths
-from hw.rollout.assemble import array_timing
+from hw.dataflow import ii_bound
+from hw.dataflow.modulo import UNIT_KINDS
+from hw.kernel import trace_stages
+from hw.rollout.assemble import array_timing, terminal_ii
+from hw.rollout.terminal import TerminalStage
 
 CFG = ArrayConfig(pipelines=2, horizon=2, stage_size=2, max_rollouts=4, model="double_integrator")
 NMAX = CFG.max_rollouts
@@ -485,8 +489,8 @@ async def timed_batch(host, x0, u, p, idle=0, limit=2000):
         await host.cycle()
     else:
         raise AssertionError(f"not done {limit} cycles after start")
-    ii = host.built.ii
-    return host.costs(mark, len(u)), (ii - 1 - (start_cycle + 1)) % ii, last
+    align = host.built.timing.align
+    return host.costs(mark, len(u)), (align - 1 - (start_cycle + 1)) % align, last
 
 
 def check_schedule_cycles(bench, cfg, cases):
@@ -518,13 +522,30 @@ def test_schedule_cycles_formula_spatial(bench):
 
 
 def test_folded_schedule_cycles_formula(folded_bench):
-    """Folded: starts on different phases (idle cycles before start) wait 0 .. ii-1 cycles for the
-    datapaths' phase, and the last cost comes exactly when the formula says, for N = 1, 5, NMAX."""
+    """Folded: starts on different phases (idle cycles before start) wait 0 .. align - 1 cycles for
+    the datapaths' phases, and the last cost comes exactly when the formula says, for N = 1, 5, NMAX.
+    The terminal is the slower one (II 12 on one unit per kind, behind its FIFO): a pipeline's 3
+    rollouts leave the stage 6 cycles apart and queue."""
     built = folded_bench.built
     assert (built.ii, built.loop_cycles, built.timing.slots) == (6, 90, 15)    # 4 + 3 units of 4 + 4 at II 6
+    assert (built.terminal_ii, built.timing.align) == (12, 12)
     assert array_timing(FOLDED) == built.timing              # the figures without building the array
     seen = check_schedule_cycles(folded_bench, FOLDED, [(1, 0), (5, 1), (FOLDED.max_rollouts, 3), (2, 2)])
     assert len({wait for _, wait, _ in seen}) >= 3
+
+
+@pytest.mark.filterwarnings("ignore::amaranth.hdl.UnusedElaboratable")   # the refused TerminalStage
+def test_terminal_ii():
+    """The terminal's II behind folded stages: the smallest multiple of the stages' II at which one
+    unit per kind does (the quadrotor's terminal needs 40 addsub ops: 51 = 3 x 17 at (5, 5, 1)),
+    never more than S times it, and the stages' II itself when S = 1 or spatial."""
+    _, terminal = trace_stages(ArrayConfig().build_model())
+    assert ii_bound(terminal, dict.fromkeys(UNIT_KINDS, 1)) == 40
+    assert [terminal_ii(ii, 25, terminal) for ii in (1, 17, 21, 40, 81)] == [1, 51, 42, 40, 81]
+    assert terminal_ii(17, 2, terminal) == 34 and terminal_ii(17, 1, terminal) == 17
+    assert array_timing(ArrayConfig(horizon=25, stage_size=25, fold=Fold(addsub=5, mul=5, cmp=1))).terminal_ii == 51
+    with pytest.raises(ValueError, match="terminal II 10 must be a multiple of the stages' 4"):
+        TerminalStage(None, 10, 2, 1, 4, ii=10, up_ii=4)
 
 
 def test_folded_unpadded_loop_schedule_cycles():

@@ -110,7 +110,9 @@ def test_iteration_figures_of_an_array():
     from hw.rollout.assemble import array_timing
     cfg = ArrayConfig(horizon=25, stage_size=25, fold=Fold(addsub=4, mul=4, cmp=1))
     figures = impl.iteration_figures(cfg, 100.0)
-    cycles = array_timing(cfg).batch_cycles(200, wait=20)
+    timing = array_timing(cfg)
+    assert timing.align == 42                            # the terminal's II (2 x 21), the longest wait
+    cycles = timing.batch_cycles(200, wait=timing.align - 1)
     assert figures == {"cycles_per_batch_n200": cycles, "iteration_ms_n200": round(cycles / 1e5, 4), "ii": 21}
     assert impl.iteration_figures(ArrayConfig(max_rollouts=64), 100.0)["cycles_per_batch_n200"] is None
     spatial = impl.iteration_figures(ArrayConfig(), None)

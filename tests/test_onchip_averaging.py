@@ -65,7 +65,7 @@ def test_averaging_config_is_checked_and_tagged():
 def _check_rtl_against_golden(engine, cases, record_property, what):
     golden = GoldenEngine(engine.cfg)
     design = engine.design
-    ii = design.timing.ii
+    ii, align = design.timing.ii, design.timing.align
     for x0, n, kwargs in cases:
         nom = nominal(engine.cfg.horizon)
         got = engine.mppi_step(x0, nom, SP, PARAMS, n, **kwargs)
@@ -77,11 +77,11 @@ def _check_rtl_against_golden(engine, cases, record_property, what):
             if want.finite == 0:
                 model = replace(model, averaging=n + 4)
             # the bridge counts from the start cycle to the first cycle done is high, as the model; a
-            # folded start waits 0 .. ii - 1 cycles for the phase (the model: ii - 1). Folded, the
+            # folded start waits 0 .. align - 1 cycles for the phase (the model: align - 1). Folded, the
             # model can also be one cycle short: measured on (2, 4, 4) at n = 11 (6 + 5 rollouts, the
             # last group holding pipeline 0's alone), not modelled (README, issue 12 notes).
             late = 1 if ii > 1 else 0
-            assert model.total - (ii - 1) <= engine.last_cycles <= model.total + late, (n, engine.last_cycles, model)
+            assert model.total - (align - 1) <= engine.last_cycles <= model.total + late, (n, engine.last_cycles, model)
         assert want.finite > 0 or np.array_equal(got.u_star.view(np.uint32), nom.view(np.uint32))
     record_property("vectors", (what, len(cases)))
 

@@ -51,7 +51,7 @@ quadrotor and the double integrator) nothing waits.
 
 Static schedule (:mod:`.scheduler`): one phase (r in 0..L-1, s in 0..S-1) for every stage (folded
 arrays: every ii-th cycle a slot, and a start waits up to ii - 1 cycles for the datapaths' phase,
-see :mod:`.timing`). Costs land
+a slower terminal's II - 1 with one, see :mod:`.timing`). Costs land
 in per-pipeline FIFOs that hold a whole batch, so back-pressure on ``o_cost`` never loses or
 duplicates one (:mod:`.arbiter`).
 
@@ -116,6 +116,8 @@ class RolloutArray(wiring.Component):
     rollouts_per_pipeline : R.
     settle_cycles : cycles the parameters need after a write before a batch may begin.
     ii : the datapaths' initiation interval (1: spatial; folded, see :mod:`.timing`).
+    align : a start's first feed waits for a multiple of this many cycles (default ``ii``; a slower
+        terminal's II, see :attr:`~.timing.ArrayTiming.align`).
     averager : the averaging unit (:class:`hw.mppi.averager.Averager` or a black box with its
         ports) when ``cfg.averaging == "onchip"``, else ``None``.
 
@@ -126,7 +128,7 @@ class RolloutArray(wiring.Component):
     """
 
     def __init__(self, cfg, pipelines, nx, nu, n_params, loop_cycles, rollouts_per_pipeline, settle_cycles=0, ii=1,
-                 averager=None):
+                 averager=None, align=None):
         check_widths(cfg, nx, n_params, nu)
         if len(pipelines) != cfg.pipelines:
             raise ValueError(f"{len(pipelines)} pipelines given for an array of P = {cfg.pipelines}")
@@ -141,6 +143,7 @@ class RolloutArray(wiring.Component):
         self.rpp = rollouts_per_pipeline
         self.settle_cycles = settle_cycles
         self.ii = ii
+        self.align = ii if align is None else align
         self.n_addr = nx + n_params
         self.sampling_addr = self.n_addr + 1          # first sampling register (on-chip sampling)
         self.n_sampling = sampling_words(cfg, nu)
@@ -163,7 +166,8 @@ class RolloutArray(wiring.Component):
                                                 self.n_sampling, self.n_averaging)
         m.submodules.loader = loader = InputLoader(self.nu, cfg.horizon, cfg.stage_size, P, R, cfg.max_rollouts,
                                                    1 if onchip else None)
-        m.submodules.scheduler = sched = Scheduler(P, cfg.stage_size, self.loop_cycles, R, cfg.max_rollouts, self.ii)
+        m.submodules.scheduler = sched = Scheduler(P, cfg.stage_size, self.loop_cycles, R, cfg.max_rollouts, self.ii,
+                                                         self.align)
         m.submodules.arbiter = arbiter = CostArbiter(P, self.idx_bits, cfg.max_rollouts)
         for q, pipe in enumerate(self._pipes):
             m.submodules[f"pipeline{q}"] = pipe

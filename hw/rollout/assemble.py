@@ -42,13 +42,14 @@ class AssembledArray:
     settle_cycles: int            # cycles parameters need after a write (static subexpressions)
     ii: int = 1                   # cycles between input sets of every datapath (1: spatial)
     averager: object = None       # the averaging unit (:class:`hw.mppi.averager.Averager`), on-chip averaging
+    terminal_ii: int = 0          # the terminal datapath's II when slower than ``ii`` (0: ``ii``)
 
     @property
     def timing(self):
         """The :class:`~.timing.ArrayTiming` of this array."""
         cfg = self.array.cfg
         return ArrayTiming(cfg.pipelines, cfg.horizon, cfg.stage_size, self.ii, self.rollout_latency,
-                           self.terminal_latency, self.settle_cycles)
+                           self.terminal_latency, self.settle_cycles, self.terminal_ii)
 
 
 def _folded_ii(fold, *graphs):
@@ -69,16 +70,28 @@ def budget_at(budget, graph, ii):
             for kind, units in budget.items()}
 
 
+def terminal_ii(ii, stage_size, terminal_graph):
+    """The terminal datapath's initiation interval behind folded stages at ``ii``: the smallest
+    multiple ``q * ii`` at which one unit per kind suffices, with ``q <= S`` so that it keeps up
+    with a stage's one rollout per ``S x ii`` cycles (the quadrotor at (5, 5, 1), II 17, S = 25:
+    51, on 1 addsub, 1 mul and 1 cmp unit instead of 3, 2 and 1). ``ii`` itself when ``ii = 1``
+    (spatial) or ``S = 1``."""
+    if ii == 1:
+        return 1
+    one_each = ii_bound(terminal_graph, dict.fromkeys(UNIT_KINDS, 1))
+    return ii * max(1, min(stage_size, -(-one_each // ii)))
+
+
 def _compiler(cfg, rollout_graph, terminal_graph, latencies, core):
-    """``(compile(graph) -> datapath, ii)`` for ``cfg``: spatial, or folded on ``cfg.fold`` at the
-    larger of the two graphs' resource bounds (see :func:`assemble_array`)."""
+    """``(compile(graph, ii) -> datapath, ii)`` for ``cfg``: spatial, or folded on ``cfg.fold`` at
+    ``ii``, the larger of the two graphs' resource bounds by default (see :func:`assemble_array`)."""
     fold = cfg.fold
     if fold is None:
-        return lambda graph: Datapath(graph, latencies, core_factory=core), 1
+        return lambda graph, ii=1: Datapath(graph, latencies, core_factory=core), 1
     ii = _folded_ii(fold, rollout_graph, terminal_graph)
     folded_latencies = {**MAX_LATENCY, **(latencies or {})}
-    return lambda graph: FoldedDatapath(graph, budget_at(fold.budget, graph, ii), folded_latencies,
-                                        core_factory=core, ii=ii), ii
+    return lambda graph, at=ii: FoldedDatapath(graph, budget_at(fold.budget, graph, at), folded_latencies,
+                                               core_factory=core, ii=at), ii
 
 
 def array_timing(cfg, latencies=None):
@@ -96,11 +109,18 @@ def array_timing(cfg, latencies=None):
     else:
         ii = _folded_ii(cfg.fold, rollout_graph, terminal_graph)
         folded = {**MAX_LATENCY, **(latencies or {})}
-        figures = [(modulo_schedule(graph, budget_at(cfg.fold.budget, graph, ii), folded, ii).latency, 0)
-                   for graph in (rollout_graph, terminal_graph)]
+        figures = [(modulo_schedule(graph, budget_at(cfg.fold.budget, graph, at), folded, at).latency, 0)
+                   for graph, at in ((rollout_graph, ii),
+                                     (terminal_graph, terminal_ii(ii, cfg.stage_size, terminal_graph)))]
     (rollout, rollout_settle), (terminal, terminal_settle) = figures
     return ArrayTiming(cfg.pipelines, cfg.horizon, cfg.stage_size, ii, rollout, terminal,
-                       max(rollout_settle, terminal_settle))
+                       max(rollout_settle, terminal_settle), _slower(ii, cfg.stage_size, terminal_graph))
+
+
+def _slower(ii, stage_size, terminal_graph):
+    """:attr:`~.timing.ArrayTiming.terminal_ii`: the terminal's II when slower than ``ii``, else 0."""
+    at = terminal_ii(ii, stage_size, terminal_graph)
+    return at if at > ii else 0
 
 
 def assemble_array(cfg, model, latencies=None, instance=inline, name=None):
@@ -118,7 +138,8 @@ def assemble_array(cfg, model, latencies=None, instance=inline, name=None):
 
     Folded (``cfg.fold`` a :class:`hw.config.Fold`): both datapaths are
     :class:`~hw.dataflow.FoldedDatapath` on that budget, at one initiation interval (the larger of
-    their resource bounds, so their phases agree; see :mod:`.timing`). Their cores default to
+    their resource bounds, so their phases agree; see :mod:`.timing`), except that with S > 1 the
+    terminal is folded slower, at :func:`terminal_ii`, behind a FIFO. Their cores default to
     :data:`hw.fp.MAX_LATENCY` (``latencies`` overrides per op): a folded design is built for the
     clock, and interleaving several rollouts in the shared units hides the latency, which costs only
     a longer loop, not throughput.
@@ -132,13 +153,14 @@ def assemble_array(cfg, model, latencies=None, instance=inline, name=None):
     core = lambda op, latency: instance(core_name(op, latency), lambda: make_core(op, latency))
     compile_graph, ii = _compiler(cfg, rollout_graph, terminal_graph, latencies, core)
 
-    def datapaths(graph):
+    def datapaths(graph, *at):
         """The first datapath (for its numbers) and a builder handing it out first, then fresh ones."""
-        first = [compile_graph(graph)]
-        return first[0], lambda: first.pop() if first else compile_graph(graph)
+        first = [compile_graph(graph, *at)]
+        return first[0], lambda: first.pop() if first else compile_graph(graph, *at)
 
+    slower = _slower(ii, cfg.stage_size, terminal_graph)
     rollout_dp, make_rollout_dp = datapaths(rollout_graph)
-    terminal_dp, make_terminal_dp = datapaths(terminal_graph)
+    terminal_dp, make_terminal_dp = datapaths(terminal_graph, *([slower] if slower else []))
     R = -(-cfg.max_rollouts // cfg.pipelines)
     S, K = cfg.stage_size, cfg.stages
     nx, nu, n_p = model.nx, model.nu, model.params.size
@@ -155,18 +177,18 @@ def assemble_array(cfg, model, latencies=None, instance=inline, name=None):
 
     def make_terminal():
         dp = instance(f"{name}_terminal_dp", make_terminal_dp, separate=True)
-        return TerminalStage(dp, terminal_dp.latency, nx, n_p, idx, ii)
+        return TerminalStage(dp, terminal_dp.latency, nx, n_p, idx, slower or ii, ii, loop // ii)
 
     def make_pipeline():
         stages = [instance(f"{name}_stage_s{S}_r{R}{suffix}", make_stage) for _ in range(K)]
         terminal = instance(f"{name}_terminal_r{R}", make_terminal)
         return Pipeline(stages, terminal, nx, nu, n_p, idx, S, R, onchip)
 
+    loop = loop_cycles(rollout_dp.latency, ii)
     pipes = [instance(f"{name}_pipeline_k{K}_s{S}_r{R}{suffix}", make_pipeline) for _ in range(cfg.pipelines)]
     averager = averager_module = None
     if cfg.averaging == "onchip":            # spatial, at the given (else default) latencies, even when folded
         averager = Averager(cfg.horizon, nu, cfg.max_rollouts, latencies, core_factory=core)
         averager_module = instance(f"mppi_averager_h{cfg.horizon}_u{nu}_n{cfg.max_rollouts}", lambda: averager)
-    loop = loop_cycles(rollout_dp.latency, ii)
-    array = RolloutArray(cfg, pipes, nx, nu, n_p, loop, R, settle, ii, averager_module)
-    return AssembledArray(array, rollout_dp.latency, terminal_dp.latency, loop, R, settle, ii, averager)
+    array = RolloutArray(cfg, pipes, nx, nu, n_p, loop, R, settle, ii, averager_module, align=max(ii, slower))
+    return AssembledArray(array, rollout_dp.latency, terminal_dp.latency, loop, R, settle, ii, averager, slower)

@@ -68,24 +68,26 @@ class ArrayDesign:
     averager: object = None       # on-chip averaging: the :class:`hw.mppi.averager.Averager` (for its cycles)
     averaging_addr: int = 0       # on-chip averaging: register address of AVG_ENABLE
     n_results: int = 0            # on-chip averaging: result words per averaged batch (H * nu + 4)
+    terminal_ii: int = 0          # the terminal datapath's II when slower than ``ii`` (0: ``ii``)
 
     @property
     def timing(self):
         """The static schedule's numbers (:class:`~.timing.ArrayTiming`)."""
         return ArrayTiming(self.cfg.pipelines, self.cfg.horizon, self.cfg.stage_size, self.ii, self.rollout_latency,
-                           self.terminal_latency, self.settle_cycles)
+                           self.terminal_latency, self.settle_cycles, self.terminal_ii)
 
     def batch_cycles(self, n):
         """Cycles from ``start`` to the last cost entering a FIFO, for a batch of ``n`` rollouts, at
-        most (:meth:`~.timing.ArrayTiming.batch_cycles`: a folded array's start waits up to ii - 1
-        cycles for the phase, included; a start right after a write of p up to ``settle_cycles``)."""
+        most (:meth:`~.timing.ArrayTiming.batch_cycles`: a folded array's start waits up to
+        ``timing.align - 1`` cycles for the phase, included; a start right after a write of p up to ``settle_cycles``)."""
         return self.timing.batch_cycles(n)
 
     def mppi_cycles(self, n):
         """On-chip averaging: :class:`MppiCycles` of a batch of ``n`` rollouts averaged on chip, from the
         cycle ``start`` is accepted to the first cycle ``done`` is high (the cycle after the last result
         word's transfer), with ``o_cost`` always ready; at most that for a folded array (its start
-        waits 0 .. ii - 1 cycles for the phase, counted as ii - 1).
+        waits 0 .. align - 1 cycles for the phase, counted as align - 1;
+        :attr:`~.timing.ArrayTiming.align`).
 
         ``rollouts``: start to the N-th cost leaving the arbiter, which starts the unit
         (:meth:`~.timing.ArrayTiming.drain_cycles`: the static schedule's arrivals, queued one per cycle
@@ -138,7 +140,7 @@ def build_array(cfg, latencies=None):
     return ArrayDesign(cfg, top, lib, built.array, built.rollout_latency, built.terminal_latency, built.loop_cycles,
                        built.rollouts_per_pipeline, built.array.n_addr, built.settle_cycles, axi_top, regmap, built.ii,
                        built.array.sampling_addr, built.array.n_sampling, built.averager, built.array.averaging_addr,
-                       built.array.n_results)
+                       built.array.n_results, built.terminal_ii)
 
 
 def write_array(cfg, out_dir, latencies=None):

@@ -13,7 +13,9 @@ ii-th cycle. The scheduler keeps a copy of the datapaths' phase (:func:`~.phase.
 counted from reset, which ``go`` does not rewind) and starts the loop (r = 0) on the first cycle of
 ``run`` whose phase is ii - 1, at most ii - 1 cycles after ``go`` (``started`` then keeps it
 running); stage 0 is fed only when r is a multiple of ii, the cycles before a datapath phase 0,
-local rollout j = g * (L / ii) + r / ii in group g.
+local rollout j = g * (L / ii) + r / ii in group g. With a slower terminal (``align``, a multiple of
+ii) the loop starts on a cycle whose phase modulo ``align`` is ``align - 1``, so the terminal's
+phase is fixed relative to the first feed too (at most ``align - 1`` cycles after ``go``).
 """
 
 from amaranth.hdl import Module, Signal
@@ -33,6 +35,7 @@ class Scheduler(wiring.Component):
     ----------
     pipelines : P.   stage_size : S.   loop_cycles : L.   rollouts_per_pipeline : R.   max_rollouts : NMAX.
     ii : the datapaths' initiation interval (1: spatial); must divide L.
+    align : the loop starts ``align - 1`` cycles into a period of this many (a multiple of ii; default ii).
 
     Attributes
     ----------
@@ -41,9 +44,12 @@ class Scheduler(wiring.Component):
     feeds : Out(:class:`~.interfaces.Feed`) x P, one per pipeline.
     """
 
-    def __init__(self, pipelines, stage_size, loop_cycles, rollouts_per_pipeline, max_rollouts, ii=1):
+    def __init__(self, pipelines, stage_size, loop_cycles, rollouts_per_pipeline, max_rollouts, ii=1, align=None):
         if loop_cycles % ii:
             raise ValueError(f"Stage loop of {loop_cycles} cycles is not a multiple of the initiation interval {ii}")
+        self.align = ii if align is None else align
+        if self.align % ii:
+            raise ValueError(f"Start alignment {self.align} is not a multiple of the initiation interval {ii}")
         self.pipelines, self.stage_size, self.loop_cycles = pipelines, stage_size, loop_cycles
         self.ii = ii
         self.rpp, self.max_rollouts = rollouts_per_pipeline, max_rollouts
@@ -64,8 +70,9 @@ class Scheduler(wiring.Component):
         advance, feeding = self.run, s == 0            # the loop runs; a slot enters stage 0
         if self.ii > 1:
             slot_cycle = phase_counter(m, self.ii) == self.ii - 1
+            first = slot_cycle if self.align == self.ii else phase_counter(m, self.align, "align") == self.align - 1
             started = Signal()
-            advance = self.run & (started | slot_cycle)
+            advance = self.run & (started | first)
             feeding = feeding & slot_cycle
             with m.If(self.go):
                 m.d.sync += started.eq(0)

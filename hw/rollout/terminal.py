@@ -3,10 +3,18 @@
 Folded (``ii > 1``): the slot is registered first (the last stage's slot leaves in the cycle before a
 phase 0, see :mod:`.timing`), so it enters the folded datapath on phase 0; the index travels through
 registers shifted once per ``ii`` cycles (:func:`~.phase.strided_delay`).
+
+Slower (a datapath folded at ``ii`` a multiple of the stages' ``up_ii``, e.g. the quadrotor's
+terminal on 1 addsub, 1 mul and 1 cmp unit at II 51 behind (5, 5, 1) stages at II 17): slots arrive
+up to one per ``up_ii`` cycles, in a group of at most ``depth``; a FIFO of ``depth`` entries
+(``amaranth.lib.fifo.SyncFIFO``) takes them, and the register loads its oldest in the cycle before
+each of the datapath's phase 0s. The FIFO never overflows when ``ii <= S x up_ii`` (a stage's
+group of ``depth`` slots leaves every ``S x L`` cycles; checked by the caller).
 """
 
-from amaranth.hdl import Module, Signal
+from amaranth.hdl import Cat, Module, Signal
 from amaranth.lib import data, wiring
+from amaranth.lib.fifo import SyncFIFO
 from amaranth.lib.wiring import In, Out
 
 from .interfaces import Cost, Slot
@@ -21,7 +29,8 @@ class TerminalStage(wiring.Component):
     Takes the slot on ``up`` in the cycles ``take_up`` is high (the phase in which the stages take
     from upstream: in the other phases the last stage's output is still recirculating), at most
     one per cycle; its cost leaves on ``o_cost`` ``latency`` cycles later (``latency + 1`` folded).
-    ``ii``: the datapath's initiation interval (1: spatial).
+    ``ii``: the datapath's initiation interval (1: spatial). ``up_ii``: the stages' (default ``ii``);
+    when smaller, ``depth`` (the slots of a stage, at least 1) sizes the FIFO in front.
 
     Attributes
     ----------
@@ -29,10 +38,14 @@ class TerminalStage(wiring.Component):
     o_cost : Out(:class:`~.interfaces.Cost`), local rollout index and J; no back-pressure.
     """
 
-    def __init__(self, datapath, latency, nx, n_params, idx_bits, ii=1):
+    def __init__(self, datapath, latency, nx, n_params, idx_bits, ii=1, up_ii=None, depth=1):
         self._datapath = datapath
         self.latency = latency
         self.ii = ii
+        self.up_ii = ii if up_ii is None else up_ii
+        if ii % self.up_ii or (ii > self.up_ii and depth < 1):
+            raise ValueError(f"terminal II {ii} must be a multiple of the stages' {self.up_ii}, with a FIFO of >= 1 slot")
+        self.depth = depth
         self.idx_bits = idx_bits
         super().__init__({"up": In(Slot(nx, idx_bits)), "take_up": In(1), "p": In(data.ArrayLayout(32, n_params)),
                           "o_cost": Out(Cost(idx_bits))})
@@ -54,14 +67,21 @@ class TerminalStage(wiring.Component):
         return m
 
     def _folded(self, m, dp):
-        x_r = Signal(len(self.up.x.as_value()), name="x_r", reset_less=True)
+        nx_bits = len(self.up.x.as_value())
+        x_r = Signal(nx_bits, name="x_r", reset_less=True)
         c_r = Signal(32, name="c_r", reset_less=True)
         idx_r = Signal(self.idx_bits, name="idx_r", reset_less=True)
         valid_r = Signal(name="valid_r")
-        m.d.sync += [x_r.eq(self.up.x.as_value()), c_r.eq(self.up.c), idx_r.eq(self.up.idx),
-                     valid_r.eq(self.up.valid & self.take_up)]
+        phase = phase_counter(m, self.ii)
+        slot, valid = Cat(self.up.x.as_value(), self.up.c, self.up.idx), self.up.valid & self.take_up
+        if self.ii > self.up_ii:                  # a slower datapath: the slots queue
+            m.submodules.queue = queue = SyncFIFO(width=len(slot), depth=self.depth)
+            m.d.comb += [queue.w_data.eq(slot), queue.w_en.eq(valid),
+                         queue.r_en.eq(phase == self.ii - 1)]
+            slot, valid = queue.r_data, queue.r_rdy & (phase == self.ii - 1)
+        m.d.sync += [Cat(x_r, c_r, idx_r).eq(slot), valid_r.eq(valid)]
         m.d.comb += [dp.x.eq(x_r), dp.c.eq(c_r), dp.p.eq(self.p), dp.i_valid.eq(valid_r)]
-        entering = phase_counter(m, self.ii) == 0
+        entering = phase == 0
         m.d.comb += [self.o_cost.payload.cost.eq(dp.j), self.o_cost.valid.eq(dp.o_valid),
                      self.o_cost.payload.index.eq(strided_delay(m, idx_r, entering, self.ii, self.latency, "idx"))]
         return m
