@@ -68,7 +68,11 @@ from .compile import datapath_members, drive_outputs, drive_valid, nan_guarded_o
 from .graph import CORE_OPS, INT_LATENCY
 from .modulo import UNIT_KINDS, modulo_schedule
 
-__all__ = ["FoldedDatapath"]
+__all__ = ["FoldedDatapath", "MUX_LANES"]
+
+#: Lanes of a 32-bit operand multiplexer, each with its own enable registers (see ``select`` in
+#: :meth:`FoldedDatapath.elaborate`).
+MUX_LANES = 4
 
 
 class FoldedDatapath(wiring.Component):
@@ -94,8 +98,9 @@ class FoldedDatapath(wiring.Component):
     latency : int, cycles from an input set to its outputs.
     interleave : int, input sets in flight at once, ``ceil(latency / ii)``.
     mux_bits : int, data inputs of the operand multiplexers (bits, summed over ports with > 1 source).
-    select_bits : int, the multiplexers' enable terms (one per data input of a port with > 1
-        source, and per comparison of a multi-op ``cmp`` unit) plus the ``sub`` flags' ``ii`` rows.
+    select_bits : int, the multiplexers' enable terms (one per data input and lane of a port
+        with > 1 source, :data:`MUX_LANES` lanes, and per comparison of a multi-op ``cmp`` unit)
+        plus the ``sub`` flags' ``ii`` rows.
     units_used : dict kind -> units the schedule uses (a unit it never uses is not built).
     storage_bits : int, register bits holding live values (the valid line not included).
     schedule : :class:`~hw.dataflow.modulo.ModuloSchedule`.
@@ -122,7 +127,7 @@ class FoldedDatapath(wiring.Component):
         used = set(u for u in s.unit if u is not None)
         self.units_used = {kind: sum(1 for k, _ in used if k == kind) for kind in UNIT_KINDS}
         cmp_ops = len(self._cmp_ops())
-        self.select_bits = (sum(len(srcs) for srcs, _ in self._ports.values() if len(srcs) > 1)
+        self.select_bits = (MUX_LANES * sum(len(srcs) for srcs, _ in self._ports.values() if len(srcs) > 1)
                             + s.ii * self.units_used["addsub"]                     # the sub flag
                             + self.units_used["cmp"] * (cmp_ops if cmp_ops > 1 else 0))
         self.nan_guarded_outputs = nan_guarded_outputs(graph)
@@ -208,16 +213,17 @@ class FoldedDatapath(wiring.Component):
         s, nodes, ii = self.schedule, self.graph.nodes, self.ii
         rings = {}
 
-        def ring(owner):
-            """The one-hot phase of ``owner`` (a unit, or ``None`` for the rest): bit p high on phase p."""
-            if owner not in rings:
+        def ring(owner, lane=0):
+            """The one-hot phase of ``owner`` (a unit, or ``None`` for the rest) for one multiplexer
+            lane (see :func:`select`): bit p high on phase p."""
+            if (owner, lane) not in rings:
                 if ii == 1:
-                    rings[owner] = Const(1, 1)
+                    rings[owner, lane] = Const(1, 1)
                 else:
                     name = "phase" if owner is None else f"{owner[0]}{owner[1]}_phase"
-                    rings[owner] = r = Signal(ii, name=name, init=1)
+                    rings[owner, lane] = r = Signal(ii, name=name + (f"_l{lane}" if lane else ""), init=1)
                     m.d.sync += r.eq(r.rotate_left(1))
-            return rings[owner]
+            return rings[owner, lane]
 
         live = [None] * len(nodes)            # per node, the signal carrying it on its ready cycle
         chains = {}
@@ -227,29 +233,39 @@ class FoldedDatapath(wiring.Component):
             key, j = self._source(producer, cycle, reader)
             return live[key] if j < 0 else chains[key][j]
 
-        def on_phases(name, phases, owner):
+        def on_phases(name, phases, owner, lane=0):
             """A register high exactly on ``owner``'s phases ``phases``: loaded from the phase bits
-            one cycle before (so a phase bit drives a few such registers, each driving its own
-            gates, not every gate read on that phase: as direct enables, the phase bits of the
-            (6, 6, 1) quadrotor were its most congested nets, 16,173 of 95,164 units of router2
-            overuse on 146 nets)."""
+            (of ``lane``'s ring) one cycle before (so a phase bit drives a few such registers, each
+            driving its own gates, not every gate read on that phase: as direct enables, the phase
+            bits of the (6, 6, 1) quadrotor were its most congested nets, 16,173 of 95,164 units of
+            router2 overuse on 146 nets)."""
             if ii == 1:
                 return Const(int(0 in phases), 1)
-            phase = ring(owner)
+            phase = ring(owner, lane)
             reg = Signal(name=name, init=int(0 in phases))
             m.d.sync += reg.eq(Cat(*(phase[(p - 1) % ii] for p in phases)).any())
             return reg
 
         def select(target, rows, values, owner):
             """``target`` = ``values[rows[p]]`` on ``owner``'s phase ``p`` (0 where ``rows[p]`` is
-            ``None``): an AND-OR of each value with its own enable register (:func:`on_phases`).
+            ``None``): an AND-OR of each value with its own enable registers (:func:`on_phases`).
             At most one enable is on; no select is encoded and decoded (a binary select built from
-            the phase bits and a ``Switch`` on it cost the (8, 8, 1) terminal 2.3x the LUT4)."""
-            terms = []
-            for j, value in enumerate(values):
-                on = on_phases(f"{target.name}_en{j}", [p for p, row in enumerate(rows) if row == j], owner)
-                terms.append(value & on.replicate(len(value)))
-            m.d.comb += target.eq(reduce(operator.or_, terms))
+            the phase bits and a ``Switch`` on it cost the (8, 8, 1) terminal 2.3x the LUT4). A
+            32-bit multiplexer is :data:`MUX_LANES` lanes of 8 bits, each with its own enable
+            registers, loaded from its own copy of the phase ring (copies Yosys cannot merge):
+            one enable driving all 32 bits' gates was a net spanning the whole port, and those
+            enables were the most congested nets of the (5, 5, 1) quadrotor array (21 % of router2's
+            overuse at its first iteration, on 190 of 27,258 nets)."""
+            width = len(target)
+            lanes = MUX_LANES if width % MUX_LANES == 0 else 1
+            step = width // lanes
+            for k in range(lanes):
+                terms = []
+                for j, value in enumerate(values):
+                    on = on_phases(f"{target.name}_en{j}" + (f"_l{k}" if k else ""),
+                                   [p for p, row in enumerate(rows) if row == j], owner, k)
+                    terms.append(value[k * step:(k + 1) * step] & on.replicate(step))
+                m.d.comb += target[k * step:(k + 1) * step].eq(reduce(operator.or_, terms))
 
         readers = {}
         for producer, reader in self._depth:
