@@ -20,8 +20,9 @@ Hardware, per the schedule:
 - Per unit: one core (an ``addsub`` unit is an ``add`` core whose ``b`` sign a per-phase flag flips
   for ``sub``: IEEE ``a - b`` is ``a + (-b)``, NaNs canonical either way; a ``cmp`` unit holds one
   core per comparison the graph uses, its result picked by phase). Each operand port has a
-  multiplexer over the values the unit reads: an AND-OR, each value gated by its enable register
-  (at most one is on, so no select is encoded: on ECP5 a
+  multiplexer over the values the unit reads: an AND-OR, each value gated by its enable registers,
+  one per 8-bit lane (:data:`MUX_LANES`), each lane's loaded from its own phase ring (at most one
+  is on, so no select is encoded: on ECP5 a
   binary select built from the phase bits cost the (8, 8, 1) quadrotor terminal 10,266 LUT4,
   3,113 PFUMX and 1,491 L6MUX21, the AND-OR 6,557 / 764 / 54, cores included).
   A unit of latency ``L >= 1`` registers its operands after the multiplexers and holds a core of
