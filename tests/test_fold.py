@@ -104,6 +104,48 @@ def test_storage_is_per_reader(units):
             assert j < 0 or (key[1] == (kind, u) and dp._owner[key] == (kind, u) and j < dp._depth[key])
 
 
+def _rtlil_cells(text):
+    """The cells of an RTLIL text: a list of (type, {port: connection text})."""
+    import re
+    cells = []
+    for body in re.findall(r"\n\s*cell (\S+) \S+\n(.*?)\n\s*end\n", text, re.S):
+        kind, lines = body
+        cells.append((kind, dict(re.findall(r"connect \\(\w+) (.*)", lines))))
+    return cells
+
+
+def test_multiplexer_lanes_have_their_own_enables():
+    """Each 32-bit operand multiplexer is MUX_LANES lanes of 8 bits: the gates of a lane are enabled
+    by registers of that lane only, and each unit has a phase ring per lane to load them from
+    (distinct inputs, so Yosys, which merges registers of equal inputs, keeps them apart: the
+    (5, 5, 1) array's synth_ecp5 netlist keeps 1,166 nets of lane 3)."""
+    import re
+    from amaranth.back import rtlil
+    from hw.dataflow.fold import MUX_LANES
+    graph = trace_stages(MODELS["double_integrator"])[0]
+    dp = FoldedDatapath(graph, {"addsub": 2, "mul": 2, "cmp": 0}, DEFAULT_LATENCY)
+    text = rtlil.convert(dp, name="dut")
+    cells = _rtlil_cells(text)
+    enable = re.compile(r"^\{ (\\(\w+)_en(\d+)(?:_l(\d))? \[0\] ?)+\}$")
+    gated = 0
+    for kind, conn in cells:                 # every gate of a multiplexer: one lane's bits, its enable
+        m = enable.match(conn.get("B", ""))
+        if kind == "$and" and m:
+            lane = int(m.group(4) or 0)
+            assert conn["B"].count("[0]") == 32 // MUX_LANES, conn
+            if not re.match(r"^8'[01]{8}$", conn["A"]):           # a constant's byte, else a word's
+                hi, lo = map(int, re.search(r"\[(\d+):(\d+)\]$", conn["A"]).groups())
+                assert (hi - lo + 1, lo % 32) == (32 // MUX_LANES, 8 * lane), (conn["A"], lane)
+            gated += 1
+    muxes = {(kind, u, k): len(srcs) for (kind, u, k), (srcs, _) in dp._ports.items() if len(srcs) > 1}
+    assert gated == MUX_LANES * sum(muxes.values()) and MUX_LANES == 4
+    for kind, u in {(kind, u) for kind, u, _ in muxes}:      # a phase ring per unit and lane
+        for lane in range(MUX_LANES):
+            ring = f"{kind}{u}_phase" + (f"_l{lane}" if lane else "")
+            assert re.search(rf"wire width {dp.ii} (init \d+ )?\\{ring}\n", text), ring
+    assert dp.select_bits == MUX_LANES * sum(muxes.values()) + dp.ii * dp.units_used["addsub"]
+
+
 # -- bad budgets -----------------------------------------------------------------------------------
 
 @pytest.mark.parametrize("bad, message", [
