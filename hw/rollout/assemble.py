@@ -105,16 +105,16 @@ def array_timing(cfg, latencies=None):
             ready, _, settle = schedule(graph, resolved)
             figures.append((max((ready[i] for idx in graph.outputs.values() for i in idx if ready[i] is not None),
                                 default=0), settle))
-        ii = 1
+        ii, slower = 1, 0
     else:
         ii = _folded_ii(cfg.fold, rollout_graph, terminal_graph)
         folded = {**MAX_LATENCY, **(latencies or {})}
+        slower = _slower(ii, cfg.stage_size, terminal_graph)
         figures = [(modulo_schedule(graph, budget_at(cfg.fold.budget, graph, at), folded, at).latency, 0)
-                   for graph, at in ((rollout_graph, ii),
-                                     (terminal_graph, terminal_ii(ii, cfg.stage_size, terminal_graph)))]
+                   for graph, at in ((rollout_graph, ii), (terminal_graph, slower or ii))]
     (rollout, rollout_settle), (terminal, terminal_settle) = figures
     return ArrayTiming(cfg.pipelines, cfg.horizon, cfg.stage_size, ii, rollout, terminal,
-                       max(rollout_settle, terminal_settle), _slower(ii, cfg.stage_size, terminal_graph))
+                       max(rollout_settle, terminal_settle), slower)
 
 
 def _slower(ii, stage_size, terminal_graph):
@@ -153,14 +153,14 @@ def assemble_array(cfg, model, latencies=None, instance=inline, name=None):
     core = lambda op, latency: instance(core_name(op, latency), lambda: make_core(op, latency))
     compile_graph, ii = _compiler(cfg, rollout_graph, terminal_graph, latencies, core)
 
-    def datapaths(graph, *at):
-        """The first datapath (for its numbers) and a builder handing it out first, then fresh ones."""
-        first = [compile_graph(graph, *at)]
-        return first[0], lambda: first.pop() if first else compile_graph(graph, *at)
+    def datapaths(graph, at):
+        """The first datapath at II ``at`` (for its numbers) and a builder handing it out first, then fresh ones."""
+        first = [compile_graph(graph, at)]
+        return first[0], lambda: first.pop() if first else compile_graph(graph, at)
 
     slower = _slower(ii, cfg.stage_size, terminal_graph)
-    rollout_dp, make_rollout_dp = datapaths(rollout_graph)
-    terminal_dp, make_terminal_dp = datapaths(terminal_graph, *([slower] if slower else []))
+    rollout_dp, make_rollout_dp = datapaths(rollout_graph, ii)
+    terminal_dp, make_terminal_dp = datapaths(terminal_graph, slower or ii)
     R = -(-cfg.max_rollouts // cfg.pipelines)
     S, K = cfg.stage_size, cfg.stages
     nx, nu, n_p = model.nx, model.nu, model.params.size
