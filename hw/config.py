@@ -53,8 +53,8 @@ class ArrayConfig:
     fold : ``None`` (default: every stage a spatial datapath, one core per operation) or a
         :class:`Fold` budget: the rollout and terminal datapaths are folded onto that many shared
         units (:class:`hw.dataflow.FoldedDatapath`), and a stage accepts one rollout every ``S x II``
-        cycles (see :mod:`hw.rollout.timing`), its cores at :data:`hw.fp.MAX_LATENCY` by default
-        (built for the clock; interleaved rollouts hide the latency). Checked here against both
+        cycles (see :mod:`hw.rollout.timing`), its cores at :attr:`Fold.latencies` (by default
+        :data:`hw.fp.MAX_LATENCY`: built for the clock; interleaved rollouts hide the latency). Checked here against both
         stage graphs of the model.
     sampling : ``"host"`` (the host streams N x H x nu inputs) or ``"onchip"`` (the host sends the
         nominal H x nu and the sampling parameters; every stage draws u = clip(nominal + sigma *
@@ -161,38 +161,82 @@ class ArrayConfig:
 
 @dataclass(frozen=True)
 class Fold:
-    """A folding budget: shared float units per kind for :class:`hw.dataflow.FoldedDatapath`.
+    """A folding budget: shared float units per kind for :class:`hw.dataflow.FoldedDatapath`, and
+    optionally the latency of each kind's units.
 
     Parameters
     ----------
     addsub : units doing ``add`` and ``sub``.   mul : units doing ``mul``.
     cmp : units doing ``lt``, ``le``, ``eq``.   Each a non-negative integer.
+    addsub_latency, mul_latency, cmp_latency : cycles of that kind's units (an operand register and a
+        core one cycle shorter, see :mod:`hw.dataflow.fold`), ``0 ..`` :data:`hw.fp.MAX_LATENCY` of
+        its ops; ``None`` (default): the maximum, a design built for the clock. Fewer cycles cost
+        fewer flip-flops (on ECP5: add at latency 4 has 218 FF, at 10 577; mul 322 at 4, 812 at 11)
+        and shorten the schedule, for a lower clock.
+
+    Text form (:meth:`parse`, :meth:`__str__`): ``addsub=4,mul=4,cmp=1``, a kind's latency after an
+    ``@``: ``addsub=4@4,mul=4@4,cmp=1``.
 
     Raises
     ------
     ValueError
-        A count is negative or not an integer (here); a kind a stage uses has 0 units
-        (:meth:`check_model`); an unknown kind or a malformed entry (:meth:`parse`).
+        A count is negative or not an integer, or a latency out of its kind's range (here); a kind a
+        stage uses has 0 units (:meth:`check_model`); an unknown kind or a malformed entry (:meth:`parse`).
     """
 
     addsub: int = 1
     mul: int = 1
     cmp: int = 1
+    addsub_latency: "int | None" = None
+    mul_latency: "int | None" = None
+    cmp_latency: "int | None" = None
 
     def __post_init__(self):
         from hw.dataflow import check_budget
         check_budget(self.budget)
+        self.latencies                                    # checks every latency given
 
     @property
     def budget(self):
         """kind -> units, as :class:`~hw.dataflow.FoldedDatapath` takes it."""
         return {"addsub": self.addsub, "mul": self.mul, "cmp": self.cmp}
 
+    @property
+    def kind_latencies(self):
+        """kind -> the latency given for its units (``None``: the maximum)."""
+        return {"addsub": self.addsub_latency, "mul": self.mul_latency, "cmp": self.cmp_latency}
+
+    @property
+    def latencies(self):
+        """op -> core latency of every float op, as :class:`~hw.dataflow.FoldedDatapath` takes it:
+        the kind's latency where given, else :data:`hw.fp.MAX_LATENCY`; ``ValueError`` naming a bad one."""
+        from hw.dataflow import UNIT_KINDS
+        from hw.fp import MAX_LATENCY
+        from hw.fp.pipeline import check_latency
+        out = {}
+        for kind, ops in UNIT_KINDS.items():
+            given = self.kind_latencies[kind]
+            for op in ops:
+                out[op] = MAX_LATENCY[op] if given is None else check_latency(given, MAX_LATENCY[op], f"{kind} units")
+        return out
+
     @classmethod
     def parse(cls, text):
-        """``Fold.parse("addsub=4,mul=4,cmp=1")``; kinds left out get 0 units."""
+        """``Fold.parse("addsub=4,mul=4,cmp=1")``, ``Fold.parse("addsub=4@4,mul=4@4,cmp=1")``; kinds left
+        out get 0 units, kinds without ``@`` the maximum latency."""
         from hw.dataflow import parse_budget
-        return cls(**parse_budget(text))
+        units, latency = [], {}
+        for item in str(text).split(","):
+            head, at, tail = item.partition("@")
+            units.append(head)
+            if at:
+                kind = head.partition("=")[0].strip()
+                try:
+                    latency[f"{kind}_latency"] = int(tail)
+                except ValueError:
+                    raise ValueError(f"Latency of {kind!r} units in {text!r} must be an integer, not {tail.strip()!r}") from None
+        budget = parse_budget(",".join(units))
+        return cls(**budget, **latency)
 
     def check_model(self, model_name, sampling="host"):
         """``self`` if both stage graphs of the model (the rollout one with its sampler when ``sampling``
@@ -213,8 +257,14 @@ class Fold:
 
     @property
     def tag(self):
-        """Short deterministic name, e.g. ``f4_4_1``."""
-        return f"f{self.addsub}_{self.mul}_{self.cmp}"
+        """Short deterministic name, e.g. ``f4_4_1``; with a latency given, every kind's after ``l``:
+        ``f4_4_1_l4_4_3`` (addsub, mul, cmp)."""
+        tag = f"f{self.addsub}_{self.mul}_{self.cmp}"
+        if any(lat is not None for lat in self.kind_latencies.values()):
+            ops = self.latencies
+            tag += f"_l{ops['add']}_{ops['mul']}_{ops['lt']}"
+        return tag
 
     def __str__(self):
-        return ",".join(f"{kind}={units}" for kind, units in self.budget.items())
+        return ",".join(f"{kind}={units}" + ("" if lat is None else f"@{lat}")
+                        for (kind, units), lat in zip(self.budget.items(), self.kind_latencies.values()))

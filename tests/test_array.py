@@ -23,13 +23,13 @@ SHAPES = {
                             vehicle=QuadrotorParams(mass_kg=0.816)),                   # 20 % heavier
     "p1_h25_s5": ArrayConfig(pipelines=1, horizon=25, stage_size=5, max_rollouts=32),  # paper horizon
 }
-# Folded arrays (datapaths on shared units, cores at their maximum latency): a quadrotor stage that
-# recirculates (S = 2, II = 21), and two pipelines of plain double-integrator stages (S = 1, II = 11;
-# the quadrotor's build would cost another ~2 minutes).
+# Folded arrays (datapaths on shared units): a quadrotor stage that recirculates (S = 2, II = 21),
+# cores at their maximum latency, and two pipelines of plain double-integrator stages (S = 1, II = 11;
+# the quadrotor's build would cost another ~2 minutes) on units of latency 2 (addsub) and 3 (mul).
 FOLDED = {
     "p1_h4_s2_f4_4_1": ArrayConfig(pipelines=1, horizon=4, stage_size=2, max_rollouts=16, fold=Fold(4, 4, 1)),
-    "p2_h4_s1_di_f2_2_0": ArrayConfig(pipelines=2, horizon=4, stage_size=1, max_rollouts=8, model="double_integrator",
-                                      fold=Fold(2, 2, 0)),
+    "p2_h4_s1_di_f2_2_0_l2_3": ArrayConfig(pipelines=2, horizon=4, stage_size=1, max_rollouts=8, model="double_integrator",
+                                           fold=Fold(2, 2, 0, addsub_latency=2, mul_latency=3)),
 }
 SHAPES.update(FOLDED)
 HOVER = np.array([0.1, -0.2, 0.3, 0, 0, 0, 1, 0, 0, 0, 0.05, 0, 0], dtype=np.float32)

@@ -182,9 +182,33 @@ def test_config_fold():
     with pytest.raises(ValueError, match="'cmp' must be a non-negative integer, not 1.0"):
         Fold(cmp=1.0)
     for text, message in [("addsub=4,div=1", "Unknown unit kind 'div'"), ("mul=two", "not 'two'"),
-                          ("addsub=1,addsub=2", "'addsub' given twice"), ("mul:4", "not KIND=UNITS")]:
+                          ("addsub=1,addsub=2", "'addsub' given twice"), ("mul:4", "not KIND=UNITS"),
+                          ("addsub=4@x,mul=1,cmp=1", "'addsub' units .* must be an integer, not 'x'"),
+                          ("addsub=4@11,mul=1,cmp=1", "addsub units must be an integer from 0 to 10, not 11"),
+                          ("addsub=1,mul=1,cmp=1@4", "cmp units must be an integer from 0 to 3, not 4")]:
         with pytest.raises(ValueError, match=message):
             Fold.parse(text)
+    with pytest.raises(ValueError, match="mul units must be an integer from 0 to 11, not -1"):
+        Fold(mul_latency=-1)
+
+
+def test_config_fold_latencies():
+    """A fold's unit latencies (``@``): parsed and printed back, in the tag, and what the array's
+    datapaths are built at (kinds without one at the maximum)."""
+    from hw.config import ArrayConfig, Fold
+    from hw.fp import MAX_LATENCY
+    from hw.rollout.assemble import array_timing
+    fold = Fold.parse("addsub=4@4,mul=4@5,cmp=1")
+    assert fold == Fold(4, 4, 1, addsub_latency=4, mul_latency=5) and str(fold) == "addsub=4@4,mul=4@5,cmp=1"
+    assert fold.tag == "f4_4_1_l4_5_3" and Fold(4, 4, 1).latencies == MAX_LATENCY
+    assert fold.latencies == {"add": 4, "sub": 4, "mul": 5, "lt": 3, "le": 3, "eq": 3}
+    cfg = ArrayConfig(horizon=4, stage_size=2, max_rollouts=16, fold=fold)
+    rollout, terminal = trace_stages(cfg.build_model())
+    timing = array_timing(cfg)
+    expected = FoldedDatapath(rollout, budget((4, 4, 1)), fold.latencies)
+    assert (timing.ii, timing.rollout_latency) == (expected.ii, expected.latency)
+    assert timing.rollout_latency < array_timing(ArrayConfig(horizon=4, stage_size=2, max_rollouts=16,
+                                                             fold=Fold(4, 4, 1))).rollout_latency
 
 
 def test_shared_unit_needs_one_latency():

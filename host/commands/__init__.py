@@ -8,7 +8,8 @@ import argparse
 __all__ = ["add_fold_option", "parse_fold"]
 
 FOLD_HELP = ("fold the array's datapaths onto shared float units, e.g. addsub=4,mul=4,cmp=1 (kinds left out: "
-             "0 units); default: spatial, one core per operation")
+             "0 units), a kind's unit latency after @ (addsub=4@4,mul=4@4,cmp=1; default: the maximum); "
+             "default: spatial, one core per operation")
 
 
 def parse_fold(text):

@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 from hw.dataflow import CORE_OPS, Datapath, FoldedDatapath, ii_bound, modulo_schedule, schedule
 from hw.dataflow.modulo import UNIT_KINDS
-from hw.fp import MAX_LATENCY, core_name, make_core, resolve_latency
+from hw.fp import core_name, make_core, resolve_latency
 from hw.kernel import trace_stages
 from hw.kernel.sampling import trace_sampled_stage
 from hw.mppi.averager import Averager
@@ -89,7 +89,7 @@ def _compiler(cfg, rollout_graph, terminal_graph, latencies, core):
     if fold is None:
         return lambda graph, ii=1: Datapath(graph, latencies, core_factory=core), 1
     ii = _folded_ii(fold, rollout_graph, terminal_graph)
-    folded_latencies = {**MAX_LATENCY, **(latencies or {})}
+    folded_latencies = {**fold.latencies, **(latencies or {})}
     return lambda graph, at=ii: FoldedDatapath(graph, budget_at(fold.budget, graph, at), folded_latencies,
                                                core_factory=core, ii=at), ii
 
@@ -108,7 +108,7 @@ def array_timing(cfg, latencies=None):
         ii, slower = 1, 0
     else:
         ii = _folded_ii(cfg.fold, rollout_graph, terminal_graph)
-        folded = {**MAX_LATENCY, **(latencies or {})}
+        folded = {**cfg.fold.latencies, **(latencies or {})}
         slower = _slower(ii, cfg.stage_size, terminal_graph)
         figures = [(modulo_schedule(graph, budget_at(cfg.fold.budget, graph, at), folded, at).latency, 0)
                    for graph, at in ((rollout_graph, ii), (terminal_graph, slower or ii))]
@@ -139,10 +139,10 @@ def assemble_array(cfg, model, latencies=None, instance=inline, name=None):
     Folded (``cfg.fold`` a :class:`hw.config.Fold`): both datapaths are
     :class:`~hw.dataflow.FoldedDatapath` on that budget, at one initiation interval (the larger of
     their resource bounds, so their phases agree; see :mod:`.timing`), except that with S > 1 the
-    terminal is folded slower, at :func:`terminal_ii`, behind a FIFO. Their cores default to
-    :data:`hw.fp.MAX_LATENCY` (``latencies`` overrides per op): a folded design is built for the
-    clock, and interleaving several rollouts in the shared units hides the latency, which costs only
-    a longer loop, not throughput.
+    terminal is folded slower, at :func:`terminal_ii`, behind a FIFO. Their cores are at the fold's
+    :attr:`~hw.config.Fold.latencies` (by default :data:`hw.fp.MAX_LATENCY`; ``latencies`` overrides
+    per op): a folded design is built for the clock, and interleaving several rollouts in the shared
+    units hides the latency, which costs only a longer loop, not throughput.
     """
     name = name or model.name
     check_widths(cfg, model.nx, model.params.size, model.nu)
