@@ -92,16 +92,20 @@ def test_bad_input_is_named_before_any_tool(tmp_path, monkeypatch, capsys):
         impl.implement("core", op="add", router="router3", cache_dir=tmp_path)
     assert main(["implement", "--core", "add", "--router", "fast"]) == 2
     assert "unknown nextpnr router 'fast'" in capsys.readouterr().err
+    with pytest.raises(ValueError, match="unknown nextpnr placer 'anneal'"):
+        impl.implement("core", op="add", placer="anneal", cache_dir=tmp_path)
+    assert main(["implement", "--core", "add", "--placer", "quick"]) == 2
+    assert "unknown nextpnr placer 'quick'" in capsys.readouterr().err
 
 
-def test_router_choice_reaches_nextpnr_and_keeps_default_commands():
+def test_router_and_placer_choices_reach_nextpnr_and_keep_default_commands():
     from hw.synth.nextpnr import nextpnr_command
     default = nextpnr_command("x.json", "ecp5-85", 1, 250.0)
-    assert "--router" not in default                       # earlier cache keys stay valid
-    assert nextpnr_command("x.json", "ecp5-85", 1, 250.0, router="router1") == default
-    chosen = nextpnr_command("x.json", "ecp5-85", 1, 250.0, router="router2")
-    assert chosen[chosen.index("--router") + 1] == "router2"
-    assert [a for a in chosen if a not in ("--router", "router2")] == default
+    assert "--router" not in default and "--placer" not in default     # earlier cache keys stay valid
+    assert nextpnr_command("x.json", "ecp5-85", 1, 250.0, router="router1", placer="heap") == default
+    chosen = nextpnr_command("x.json", "ecp5-85", 1, 250.0, router="router2", placer="static")
+    assert chosen[chosen.index("--router") + 1] == "router2" and chosen[chosen.index("--placer") + 1] == "static"
+    assert [a for a in chosen if a not in ("--router", "router2", "--placer", "static")] == default
 
 
 def test_iteration_figures_of_an_array():

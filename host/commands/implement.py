@@ -36,6 +36,8 @@ def register(sub):
     p.add_argument("--freq", type=float, default=None, help="clock target for nextpnr in MHz (default 250)")
     p.add_argument("--router", default="router1", help="nextpnr router: router1 (default) or router2 (converges "
                    "faster on large designs)")
+    p.add_argument("--placer", default="heap", help="nextpnr placer: heap (default), static (spreads the design "
+                   "over the die: routes congested arrays better) or sa")
     p.add_argument("--jobs", "-j", type=int, default=2, help="Yosys processes at once for the estimate (default 2)")
     p.add_argument("--timeout", type=float, default=None, help="seconds allowed per nextpnr run (default 7200)")
     p.add_argument("--no-cache", action="store_true", help="re-run Yosys and nextpnr even when cached")
@@ -46,7 +48,7 @@ def register(sub):
 def _request(args):
     """Keyword arguments for :func:`hw.synth.implement.implement`, checked before any work."""
     from hw.synth.implement import DEFAULT_FREQ_MHZ, check_request
-    from hw.synth.nextpnr import check_router
+    from hw.synth.nextpnr import check_placer, check_router
     shape = {"pipelines": args.pipelines, "horizon": args.horizon, "stage_size": args.stage_size,
              "max_rollouts": args.max_rollouts}
     if args.core is not None:
@@ -75,10 +77,11 @@ def _request(args):
         raise ValueError(f"--timeout must be > 0 seconds, not {args.timeout}")
     freq = DEFAULT_FREQ_MHZ if args.freq is None else args.freq
     check_router(args.router)
+    check_placer(args.placer)
     _, latency = check_request(unit, args.device, args.seeds, args.core, latency, freq_mhz=freq, **shape)
     return {"unit": unit, "device": args.device, "seeds": args.seeds, "op": args.core, "latency": latency,
             "freq_mhz": freq, "use_cache": not args.no_cache, "jobs": args.jobs, "timeout_s": args.timeout,
-            "router": args.router, **shape}
+            "router": args.router, "placer": args.placer, **shape}
 
 
 def result_lines(r):
@@ -99,7 +102,8 @@ def result_lines(r):
     else:
         seeds = ", ".join(f"{v:.1f}" for v in r["fmax_by_seed"].values())
         lines.append(f"  fmax        {r['fmax_mhz']:>8.1f} MHz median of {r['seeds']} seed(s) ({seeds}), "
-                     f"best {r['fmax_best_mhz']:.1f}; target {r['target_mhz']:g}, {r.get('router', 'router1')}")
+                     f"best {r['fmax_best_mhz']:.1f}; target {r['target_mhz']:g}, {r.get('placer', 'heap')}, "
+                     f"{r.get('router', 'router1')}")
         lines.append(f"  critical    {cp.get('total_ns', 0):>8.2f} ns = {cp.get('logic_ns', 0):.2f} logic + "
                      f"{cp.get('routing_ns', 0):.2f} routing, {cp.get('from')} -> {cp.get('to')}")
     if r.get("rollout_steps_per_s"):

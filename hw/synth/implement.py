@@ -31,7 +31,7 @@ from pathlib import Path
 
 from . import cache, ecp5
 from .flow import SynthUnit, netlist_path, synthesize
-from .nextpnr import NextpnrError, check_router, nextpnr_command, nextpnr_version, read_report, run_nextpnr
+from .nextpnr import NextpnrError, check_placer, check_router, nextpnr_command, nextpnr_version, read_report, run_nextpnr
 
 __all__ = ["UNITS", "DEFAULT_FREQ_MHZ", "IMPLEMENT_DIR", "check_request", "unit_verilog", "ooc_wrapper",
            "implement_design", "implement"]
@@ -190,9 +190,10 @@ def _not_fitting(name, device, problems, source, start, extra):
 
 
 def implement_design(files, top, device="ecp5-85", seeds=3, freq_mhz=DEFAULT_FREQ_MHZ, cache_dir=None,
-                     use_cache=True, rollout_steps_per_cycle=None, jobs=2, timeout_s=None, router="router1"):
-    """Implement module ``top`` of ``files`` on ``device``: see the module docstring (``router``:
-    nextpnr's, :data:`hw.synth.nextpnr.ROUTERS`).
+                     use_cache=True, rollout_steps_per_cycle=None, jobs=2, timeout_s=None, router="router1",
+                     placer="heap"):
+    """Implement module ``top`` of ``files`` on ``device``: see the module docstring (``router``, ``placer``:
+    nextpnr's, :data:`hw.synth.nextpnr.ROUTERS`, :data:`hw.synth.nextpnr.PLACERS`).
 
     Returns
     -------
@@ -238,7 +239,7 @@ def implement_design(files, top, device="ecp5-85", seeds=3, freq_mhz=DEFAULT_FRE
     runs = []
     for seed in range(1, seeds + 1):
         runs.append(_place_and_route(netlist, key, device, seed, freq_mhz, cache_dir, use_cache, timeout_s,
-                                     f"{top} on {device.name}, seed {seed}/{seeds}", router))
+                                     f"{top} on {device.name}, seed {seed}/{seeds}", router, placer))
         if isinstance(runs[-1], list):  # nextpnr's own "does not fit"
             return _not_fitting(top, device, runs[-1], "nextpnr-ecp5", start, {**extra, "yosys": _counts(synth)})
     fmaxes = [r["fmax_mhz"] for r in runs]
@@ -254,7 +255,7 @@ def implement_design(files, top, device="ecp5-85", seeds=3, freq_mhz=DEFAULT_FRE
         "fmax_mhz": round(median, 2) if median else None,
         "fmax_best_mhz": round(max(r["fmax_mhz"] for r in timed), 2) if timed else None,
         "fmax_by_seed": {str(r["seed"]): r["fmax_mhz"] for r in runs}, "seeds": seeds,
-        "target_mhz": freq_mhz, "router": router, "critical_path": pick["critical_path"], "critical_path_seed": pick["seed"],
+        "target_mhz": freq_mhz, "router": router, "placer": placer, "critical_path": pick["critical_path"], "critical_path_seed": pick["seed"],
         "yosys": _counts(synth), "synth_seconds": round(synth["units"][0]["timings_s"]["yosys_wall"], 3),
         "pnr_seconds": [r["pnr_seconds"] for r in runs], "cached": synth["cached"] and all(r["cached"] for r in runs),
         "rollout_steps_per_cycle": rollout_steps_per_cycle, "rollout_steps_per_s": steps_per_s,
@@ -271,9 +272,9 @@ def _counts(synth):
 
 
 def _place_and_route(netlist, synth_key, device, seed, freq_mhz, cache_dir, use_cache, timeout_s, label,
-                     router="router1"):
+                     router="router1", placer="heap"):
     """One nextpnr run (or its cache entry): a dict, or a list of (resource, needed, available) if it does not fit."""
-    command = " ".join(nextpnr_command("{netlist}", device, seed, freq_mhz, router=router))
+    command = " ".join(nextpnr_command("{netlist}", device, seed, freq_mhz, router=router, placer=placer))
     key = cache.cache_key([synth_key], "nextpnr-ecp5", command, nextpnr_version())
     hit = cache.load(key, cache_dir) if use_cache else None
     if hit is not None:
@@ -282,7 +283,7 @@ def _place_and_route(netlist, synth_key, device, seed, freq_mhz, cache_dir, use_
     _progress(f"{label}: nextpnr-ecp5 placing and routing")
     with tempfile.TemporaryDirectory(prefix="mppi-pnr-") as tmp:
         try:
-            report, wall = run_nextpnr(netlist, device, seed, freq_mhz, tmp, timeout_s, router)
+            report, wall = run_nextpnr(netlist, device, seed, freq_mhz, tmp, timeout_s, router, placer)
         except NextpnrError as error:
             over = [(k, error.utilisation[b][0], error.utilisation[b][1]) for k, b in ecp5.NEXTPNR_BUCKET.items()
                     if b in error.utilisation and error.utilisation[b][0] > error.utilisation[b][1]]
@@ -313,7 +314,7 @@ def iteration_figures(cfg, fmax_mhz, n=ITERATION_ROLLOUTS):
 
 def implement(unit, device="ecp5-85", seeds=3, op=None, latency=None, pipelines=1, horizon=25, stage_size=1,
               max_rollouts=256, model="quadrotor", freq_mhz=DEFAULT_FREQ_MHZ, cache_dir=None, verilog_dir=None,
-              use_cache=True, jobs=2, timeout_s=None, fold=None, router="router1"):
+              use_cache=True, jobs=2, timeout_s=None, fold=None, router="router1", placer="heap"):
     """Check the request (:func:`check_request`), write the unit's Verilog, implement it (:func:`implement_design`).
 
     The result also carries ``unit``, and ``op`` / ``latency`` for a core or the shape
@@ -321,13 +322,14 @@ def implement(unit, device="ecp5-85", seeds=3, op=None, latency=None, pipelines=
     text or ``None``) otherwise; for the array, :func:`iteration_figures` at the median fmax.
     """
     check_router(router)
+    check_placer(placer)
     device, latency = check_request(unit, device, seeds, op, latency, pipelines, horizon, stage_size, max_rollouts,
                                     model, freq_mhz, fold)
     shape = {"pipelines": pipelines, "horizon": horizon, "stage_size": stage_size, "max_rollouts": max_rollouts,
              "model": model}
     files, top, steps = unit_verilog(unit, verilog_dir or IMPLEMENT_DIR / "verilog", op, latency, **shape, fold=fold)
     result = implement_design(files, top, device, seeds, freq_mhz, cache_dir, use_cache, steps, jobs, timeout_s,
-                              router)
+                              router, placer)
     what = {"op": op, "latency": latency} if unit == "core" else {**shape, "fold": None if fold is None else str(fold)}
     if unit == "array":
         from hw.config import ArrayConfig

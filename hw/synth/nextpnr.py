@@ -22,7 +22,7 @@ from pathlib import Path
 from .ecp5 import NEXTPNR_BUCKET, RESOURCE_NAMES, get_device
 from .yosys import find_tool, run_bounded
 
-__all__ = ["ROUTERS", "check_router", "nextpnr_binary", "nextpnr_version", "nextpnr_command", "run_nextpnr", "read_report",
+__all__ = ["ROUTERS", "check_router", "PLACERS", "check_placer", "nextpnr_binary", "nextpnr_version", "nextpnr_command", "run_nextpnr", "read_report",
            "critical_path_summary", "failure_from_log", "NextpnrError"]
 
 _UTIL_LINE = re.compile(r"^Info:\s+(\w+):\s+(\d+)/\s*(\d+)\s+\d+%")
@@ -70,14 +70,31 @@ def check_router(router):
     return router
 
 
-def nextpnr_command(netlist, device, seed, freq_mhz, report="report.json", log="nextpnr.log", router="router1"):
+#: nextpnr's placers: ``heap`` (analytic, its default; what every figure before ``--placer`` used),
+#: ``static`` (electrostatic, filler cells spread the design over the die: on the (4, 4, 1)
+#: quadrotor array router2 started from 34,608 overused wires against 37,532) and ``sa``
+#: (simulated annealing alone, slow on large designs).
+PLACERS = ("heap", "static", "sa")
+
+
+def check_placer(placer):
+    """``placer`` if it is one of :data:`PLACERS`, else ``ValueError`` naming it."""
+    if placer not in PLACERS:
+        raise ValueError(f"unknown nextpnr placer {placer!r}; expected one of {', '.join(PLACERS)}")
+    return placer
+
+
+def nextpnr_command(netlist, device, seed, freq_mhz, report="report.json", log="nextpnr.log", router="router1",
+                    placer="heap"):
     """The nextpnr-ecp5 argument list (without the binary): out of context, a clock target, one seed.
 
     ``--timing-allow-fail``: a clock below the target is a result to report, not an error. The
-    router is named only when it is not nextpnr's default, so earlier cache keys stay valid.
+    router and placer are named only when they are not nextpnr's defaults, so earlier cache keys
+    stay valid.
     """
     device = get_device(device)
-    chosen = [] if check_router(router) == "router1" else ["--router", router]
+    chosen = [] if check_placer(placer) == "heap" else ["--placer", placer]
+    chosen += [] if check_router(router) == "router1" else ["--router", router]
     return [*device.nextpnr_args(), "--json", str(netlist), "--out-of-context", "--freq", f"{freq_mhz:g}",
             "--seed", str(seed), *chosen, "--timing-allow-fail", "--threads", "1", "--report", report, "-q", "-l", log]
 
@@ -93,7 +110,7 @@ def failure_from_log(lines):
     return error, util
 
 
-def run_nextpnr(netlist, device, seed, freq_mhz, workdir, timeout_s=None, router="router1"):
+def run_nextpnr(netlist, device, seed, freq_mhz, workdir, timeout_s=None, router="router1", placer="heap"):
     """Place and route one netlist (a Yosys JSON file, copied into ``workdir``); return ``(report, wall seconds)``.
 
     Raises
@@ -106,7 +123,7 @@ def run_nextpnr(netlist, device, seed, freq_mhz, workdir, timeout_s=None, router
     import time
     workdir = Path(workdir)
     shutil.copyfile(netlist, workdir / "netlist.json")  # YoWASP tools see only their working folder
-    cmd = [nextpnr_binary(), *nextpnr_command("netlist.json", device, seed, freq_mhz, router=router)]
+    cmd = [nextpnr_binary(), *nextpnr_command("netlist.json", device, seed, freq_mhz, router=router, placer=placer)]
     start = time.monotonic()
     try:
         proc = run_bounded(cmd, workdir, "nextpnr-ecp5", timeout_s)
