@@ -6,6 +6,7 @@ compiled it; the very first YoWASP call on a machine compiles for ~2.5 min), the
 
 import importlib.util
 import json
+import sys
 import time
 from pathlib import Path
 
@@ -157,3 +158,35 @@ def test_yosys_assertion_retries_with_a_workaround_cached_under_its_own_key(tmp_
     monkeypatch.setattr(flow, "run_yosys", other_error)
     with pytest.raises(RuntimeError, match="syntax error"):  # not a Yosys bug: no retry, no cache entry
         synthesize([unit], mode="per-module", cache_dir=tmp_path / "other")
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="death with the parent is Linux's PR_SET_PDEATHSIG")
+def test_tool_dies_with_a_killed_caller(tmp_path):
+    """A tool run by :func:`run_bounded` does not outlive the Python that runs it: killed, that Python
+    never reaches its timeout, and an orphaned Yosys or nextpnr would run on unbounded in time."""
+    import os
+    import signal
+    import subprocess
+    marker = tmp_path / "started"
+    child = f"import pathlib, time; pathlib.Path({str(marker)!r}).write_text(str(__import__('os').getpid())); time.sleep(60)"
+    caller = subprocess.Popen([sys.executable, "-c", "import sys; from hw.synth.yosys import run_bounded; "
+                               f"run_bounded([sys.executable, '-c', {child!r}], '.', 'sleeper', 120)"],
+                              cwd=Path(__file__).parent.parent)
+    deadline = time.monotonic() + 30
+    while not marker.exists() or not marker.read_text():
+        assert time.monotonic() < deadline and caller.poll() is None, "the tool never started"
+        time.sleep(0.05)
+    pid = int(marker.read_text())
+    caller.send_signal(signal.SIGKILL)
+    caller.wait()
+    deadline = time.monotonic() + 10
+    while True:
+        try:
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            break                                    # gone with its caller
+        with open(f"/proc/{pid}/stat") as stat:      # a zombie awaiting init's reaping counts as gone
+            if stat.read().split(") ")[1].startswith("Z"):
+                break
+        assert time.monotonic() < deadline, f"tool {pid} outlived its killed caller"
+        time.sleep(0.05)

@@ -93,7 +93,16 @@ def run_bounded(cmd, cwd, what, timeout_s=None):
     timeout = timeout if timeout_s is None else timeout_s
 
     def limit():
+        """In the child: its memory bound, and the bounds that hold if this Python is killed (its
+        timeout then never fires): a CPU-time limit of twice the wall limit (the tools run one
+        thread; their WebAssembly runtime compiles on a few), and, on Linux, death with its parent."""
         resource.setrlimit(resource.RLIMIT_DATA, (memory, memory))
+        cpu = int(2 * timeout) + 60
+        resource.setrlimit(resource.RLIMIT_CPU, (cpu, cpu))
+        if sys.platform.startswith("linux"):
+            import ctypes
+            import signal
+            ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL)     # PR_SET_PDEATHSIG
 
     try:
         return subprocess.run(cmd, cwd=cwd, capture_output=True, text=True, check=False, timeout=timeout,
