@@ -146,6 +146,63 @@ def test_multiplexer_lanes_have_their_own_enables():
     assert dp.select_bits == MUX_LANES * sum(muxes.values()) + dp.ii * dp.units_used["addsub"]
 
 
+def _register_rings(text, module):
+    """For each register (``$dff``) of ``module`` in an RTLIL text: its output wire's name -> the
+    phase-ring wires (``*phase*``) its input is computed from, through logic, not through registers."""
+    import re
+    body = re.search(rf"\nmodule \\{module}\n(.*?)\nend\n", text, re.S).group(1)
+    names = lambda expr: set(re.findall(r"(\\\w+|\$\d+)", expr))
+    sources, dffs = {}, {}                      # net -> nets it is computed from; register Q -> D
+    for kind, lines in re.findall(r"\n\s*cell (\S+) \S+\n(.*?)\n\s*end\n", body, re.S):
+        conn = dict(re.findall(r"connect \\(\w+) (.*)", lines))
+        if kind == "$dff":
+            dffs.update({q: conn["D"] for q in names(conn["Q"])})
+        else:
+            ins = set().union(*(names(v) for k, v in conn.items() if k not in ("Y", "Q")))
+            for y in names(conn.get("Y", "")):
+                sources.setdefault(y, set()).update(ins)
+    for proc in re.findall(r"\n\s*process \S+\n(.*?)\n\s*end\n(?=\s*(?:attribute|cell|process|wire|connect|$))", body, re.S):
+        conds = set().union(*(names(c) for c in re.findall(r"switch (.*)", proc)), set())
+        for lhs, rhs in re.findall(r"assign (\S+(?: \[[\d:]+\])?) (.*)", proc):
+            for y in names(lhs):
+                sources.setdefault(y, set()).update(names(rhs) | conds)
+    for lhs, rhs in re.findall(r"\n  connect (\S+(?: \[[\d:]+\])?) (.*)", body):
+        for y in names(lhs):
+            sources.setdefault(y, set()).update(names(rhs))
+
+    def rings(expr):
+        seen, todo, found = set(), list(names(expr)), set()
+        while todo:
+            net = todo.pop()
+            if net in seen:
+                continue
+            seen.add(net)
+            if "phase" in net:
+                found.add(net.lstrip("\\"))
+            elif net not in dffs:                 # stop at registers
+                todo += sources.get(net, ())
+        return found
+    return {q.lstrip("\\"): rings(d) for q, d in dffs.items()}
+
+
+def test_storage_enables_have_a_ring_of_their_own():
+    """A storage chain's write enable is loaded from its owner's storage ring (``<unit>_phase_w``)
+    alone, and a multiplexer's enables from the lane rings alone: no enable register of one can
+    equal one of the other (Yosys merges registers of equal inputs), so a multiplexer's lane-0
+    enable never drives a chain's clock enables (in the (4, 4, 1) quadrotor, up to 754 loads)."""
+    from amaranth.back import rtlil
+    graph = trace_stages(MODELS["double_integrator"])[0]
+    dp = FoldedDatapath(graph, {"addsub": 2, "mul": 2, "cmp": 0}, DEFAULT_LATENCY)
+    rings = _register_rings(rtlil.convert(dp, name="dut"), "dut")
+    writes = {q: r for q, r in rings.items() if q.endswith("_we")}
+    enables = {q: r for q, r in rings.items() if "_en" in q and not q.endswith("_we")}
+    assert len(writes) > 10 and len(enables) > 10
+    for q, found in writes.items():
+        assert len(found) == 1 and next(iter(found)).endswith("_phase_w"), (q, found)
+    for q, found in enables.items():
+        assert found and not any(r.endswith("_phase_w") for r in found), (q, found)
+
+
 # -- bad budgets -----------------------------------------------------------------------------------
 
 @pytest.mark.parametrize("bad, message", [

@@ -33,7 +33,8 @@ Hardware, per the schedule:
   3,000 more LUT4, as Yosys no longer merges the phase decoder into the multiplexers).
 - Storage for live values, per reader: every value (unit result, input word, logic result) that a
   unit reads after the cycle it appears is captured, for that unit, in a chain of registers enabled
-  once per ``ii`` cycles on the value's ready phase by that unit's own phase copy; entry ``j``
+  once per ``ii`` cycles on the value's ready phase by that unit's own phase copy (a ring for its
+  chains alone, ``<unit>_phase_w``, so no enable is shared with a multiplexer's); entry ``j``
   holds the value of the set that produced it ``j + 1`` strides ago, so a read ``d >= 1`` cycles
   after the value appeared taps entry ``(d - 1) // ii``. A value its reader last reads ``d_last``
   cycles late costs that reader ``ceil(d_last / ii)`` words: the registers of modulo variable
@@ -216,13 +217,15 @@ class FoldedDatapath(wiring.Component):
 
         def ring(owner, lane=0):
             """The one-hot phase of ``owner`` (a unit, or ``None`` for the rest) for one multiplexer
-            lane (see :func:`select`): bit p high on phase p."""
+            lane (see :func:`select`), or for its storage chains (``lane`` ``"w"``): bit p high on
+            phase p."""
             if (owner, lane) not in rings:
                 if ii == 1:
                     rings[owner, lane] = Const(1, 1)
                 else:
                     name = "phase" if owner is None else f"{owner[0]}{owner[1]}_phase"
-                    rings[owner, lane] = r = Signal(ii, name=name + (f"_l{lane}" if lane else ""), init=1)
+                    suffix = "_w" if lane == "w" else f"_l{lane}" if lane else ""
+                    rings[owner, lane] = r = Signal(ii, name=name + suffix, init=1)
                     m.d.sync += r.eq(r.rotate_left(1))
             return rings[owner, lane]
 
@@ -276,11 +279,16 @@ class FoldedDatapath(wiring.Component):
             return reader if reader == "out" else f"l{reader[1]}" if reader[0] == "logic" else f"{reader[0]}{reader[1]}"
 
         def store(i):
-            """Capture node ``i`` once per ``ii`` cycles, on its ready phase, into each reader's chain."""
+            """Capture node ``i`` once per ``ii`` cycles, on its ready phase, into each reader's chain.
+            The write enables come from a ring of their own (``<unit>_phase_w``): loaded from lane 0's,
+            an enable on the phases of a multiplexer input equal to a chain's was merged with it by
+            Yosys, and the (4, 4, 1) quadrotor's lane-0 enables drove 69 loads on average (up to 754,
+            chains' clock enables), against 14 for the other lanes', and were the most congested nets
+            router2 had left (613 of 8,768 units of overuse at its 12th iteration, on 63 nets)."""
             for reader in readers.get(i, ()):
                 key, tag = (i, reader), f"n{i}_{reader_name(reader)}"
                 regs = [Signal(len(live[i]), name=f"{tag}_s{j}", reset_less=True) for j in range(self._depth[key])]
-                with m.If(on_phases(f"{tag}_we", [s.ready[i] % ii], self._owner[key])):
+                with m.If(on_phases(f"{tag}_we", [s.ready[i] % ii], self._owner[key], "w")):
                     m.d.sync += [dst.eq(src) for dst, src in zip(regs, [live[i]] + regs[:-1])]
                 chains[key] = regs
 
