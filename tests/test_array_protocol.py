@@ -592,3 +592,18 @@ def test_address_width_checked():
     with pytest.raises(ValueError, match=message):
         check_widths(CFG, 13, 243)
     check_widths(CFG, 13, 242)
+
+
+def test_bank_lanes_one_block_ram_wide():
+    """The input bank's memories: each as wide as an 18-kbit block RAM's port at the bank's depth,
+    together every bit once, in order (the arrays above read them back bit-exact through it)."""
+    from hw.rollout.stage import BLOCK_RAM_WIDTHS, bank_lanes
+    assert bank_lanes(128, 8192) == [(lo, 2) for lo in range(0, 128, 2)]          # P1 H25 S25 N256: 64 x 8192 x 2
+    assert bank_lanes(128, 32) == [(0, 36), (36, 36), (72, 36), (108, 20)]
+    assert bank_lanes(8, 1 << 15) == [(k, 1) for k in range(8)]                     # deeper than one block RAM
+    for depth in (1, 100, 512, 513, 2048, 3000, 16384):
+        lanes = bank_lanes(100, depth)
+        assert [lo for lo, _ in lanes] == [sum(w for _, w in lanes[:k]) for k in range(len(lanes))]
+        assert sum(w for _, w in lanes) == 100
+        fit = min(d for d in BLOCK_RAM_WIDTHS if d >= depth)
+        assert max(w for _, w in lanes) == BLOCK_RAM_WIDTHS[fit]

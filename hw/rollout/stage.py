@@ -21,7 +21,8 @@ this stage's iteration ``s``. The loader writes one word per cycle through ``u``
 (:class:`~.interfaces.BankWrite`, S cycles per beat); the stage reads word (``idx``, ``sched.step``)
 of the slot it registers, so the bank's read port is the datapath's u, with no S-to-1 multiplexer
 behind it (addresses s >= S of a non-power-of-two S are never used: 2^b / S of the bits, e.g.
-32 / 25, for an address without a multiplier).
+32 / 25, for an address without a multiplier). The bank is built as memories one block RAM wide
+(:func:`bank_lanes`), so no multiplexer sits behind its read ports either.
 
 On-chip sampling (``pipelines`` given): the datapath is the sampled rollout graph
 (:func:`hw.kernel.sampling.trace_sampled_stage`), which draws u = clip(nominal + sigma * eps, u_min,
@@ -41,7 +42,25 @@ from .interfaces import BankWrite, Sampling, Schedule, Slot, index_bits, slice_b
 from .phase import delay, phase_counter, strided_delay
 from .timing import loop_cycles
 
-__all__ = ["RolloutStage", "index_bits", "step_bits"]
+__all__ = ["RolloutStage", "bank_lanes", "BLOCK_RAM_WIDTHS", "index_bits", "step_bits"]
+
+
+#: Port widths of an 18-kbit block RAM by depth (ECP5 DP16KD; Xilinx RAMB18E2 alike): 16,384 x 1 ..
+#: 512 x 36, the 9-bit multiples with their parity bits.
+BLOCK_RAM_WIDTHS = {16384: 1, 8192: 2, 4096: 4, 2048: 9, 1024: 18, 512: 36}
+
+
+def bank_lanes(width, depth):
+    """``(lowest bit, width)`` of each memory of a ``width``-bit bank of ``depth`` words: the widest
+    block RAM port at that depth (:data:`BLOCK_RAM_WIDTHS`), so each memory is one block RAM wide and
+    its read data go straight to the datapath. One ``width``-bit memory is left to Yosys to tile: at
+    the (4, 4, 1) quadrotor array's 8,192 x 128 bits it chose 2,048 x 9 (15 wide, 4 deep: 60 DP16KD)
+    and a 4-to-1 multiplexer over the 60 read ports, 660 LUT4 and 287 of the nets router2 still found
+    congested at its 12th iteration, in the middle of the datapath; as 64 memories of 8,192 x 2 it
+    is 64 DP16KD and no multiplexer."""
+    fits = [w for d, w in sorted(BLOCK_RAM_WIDTHS.items()) if depth <= d]
+    lane = fits[0] if fits else 1                   # deeper than one block RAM: one bit wide, cascaded
+    return [(lo, min(lane, width - lo)) for lo in range(0, width, lane)]
 
 
 class RolloutStage(wiring.Component):
@@ -100,11 +119,13 @@ class RolloutStage(wiring.Component):
             for s, word in enumerate(nominal):
                 with m.If(self.u.we & (self.u.addr[:b] == s) if b else self.u.we):
                     m.d.sync += word.eq(self.u.data.as_value())
-        else:
-            m.submodules.bank = bank = Memory(shape=unsigned(u_width), depth=self.depth << b, init=[])
-            write = bank.write_port()
-            read = bank.read_port(domain="sync")
-            m.d.comb += [write.en.eq(self.u.we), write.addr.eq(self.u.addr), write.data.eq(self.u.data.as_value())]
+        else:                                       # the bank, one block RAM wide per memory (see bank_lanes)
+            reads, data_in = [], self.u.data.as_value()
+            for k, (lo, width) in enumerate(bank_lanes(u_width, self.depth << b)):
+                m.submodules[f"bank{k}" if k else "bank"] = bank = Memory(shape=unsigned(width), depth=self.depth << b, init=[])
+                write, read = bank.write_port(), bank.read_port(domain="sync")
+                m.d.comb += [write.en.eq(self.u.we), write.addr.eq(self.u.addr), write.data.eq(data_in[lo:lo + width])]
+                reads.append(read)
 
         fields = ("x", "c", "valid", "idx")
         if self.stage_size == 1:
@@ -125,8 +146,8 @@ class RolloutStage(wiring.Component):
             m.d.comb += [dp.key.eq(self.sampling.key), dp.sp.eq(self.sampling.sp),
                          dp.ctr[0].eq(idx_r * self.pipelines + self.q), dp.ctr[1].eq(self.t0 + step_r)]
         else:                                       # the registered slot's word: (idx, step) now
-            m.d.comb += read.addr.eq(Cat(self.sched.step[:b], sel["idx"]))
-            u = read.data
+            m.d.comb += [read.addr.eq(Cat(self.sched.step[:b], sel["idx"])) for read in reads]
+            u = Cat(*(read.data for read in reads))
 
         m.d.comb += [dp.x.eq(x_r), dp.c.eq(c_r), dp.u.eq(u), dp.p.eq(self.p), dp.i_valid.eq(valid_r)]
         if self.ii > 1:
