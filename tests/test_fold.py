@@ -343,6 +343,10 @@ def test_report_stage_fold(capsys):
     assert "rollout stage folded onto addsub 1, mul 1, cmp 0 units" in text and "II 22 cycles (bound 22)" in text
     assert main(["report-stage", "--fold", "addsub=1,mul=1"]) != 0            # the quadrotor compares
     assert "0 'cmp' units but the graph has 6" in capsys.readouterr().err
+    assert main(["report-stage", "--model", "double_integrator", "--fold", "addsub=1@4,mul=1@6"]) == 0
+    assert "'add': 4, 'sub': 4, 'mul': 6" in capsys.readouterr().out
+    assert main(["report-stage", "--fold", "addsub=1@11,mul=1,cmp=1"]) != 0
+    assert "addsub units must be an integer from 0 to 10, not 11" in capsys.readouterr().err
 
 
 @pytest.mark.parametrize("units", [(1, 1, 1), (3, 2, 2)])

@@ -11,19 +11,28 @@ import json
 def register(sub):
     p = sub.add_parser("report-stage", help="print op counts, latency and balancing registers of each stage")
     p.add_argument("--model", default="quadrotor", help="kernel name (default quadrotor)")
-    p.add_argument("--fold", metavar="BUDGET", help="fold onto shared units, e.g. addsub=4,mul=4,cmp=1")
+    p.add_argument("--fold", metavar="BUDGET", help="fold onto shared units, e.g. addsub=4,mul=4,cmp=1 (a kind's "
+                   "unit latency after @, e.g. addsub=4@4; default: the hw.fp defaults)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=run)
 
 
 def stage_reports(model_name, fold=None):
-    """Per stage, :meth:`Datapath.report` (``fold`` None) or :meth:`FoldedDatapath.report` on budget ``fold``."""
-    from hw.dataflow import Datapath, FoldedDatapath, parse_budget
+    """Per stage, :meth:`Datapath.report` (``fold`` None) or :meth:`FoldedDatapath.report` on budget ``fold``
+    (text as :meth:`hw.config.Fold.parse` reads it: a kind's unit latency after ``@``; kinds without
+    one at the :mod:`hw.fp` default latencies)."""
+    from hw.config import Fold
+    from hw.dataflow import Datapath, FoldedDatapath
+    from hw.dataflow.modulo import UNIT_KINDS
     from hw.kernel import get_model, trace_stages
-    budget = None if fold is None else parse_budget(fold)
+    parsed = None if fold is None else Fold.parse(fold)
     model = get_model(model_name)
     rollout, terminal = trace_stages(model)
-    build = (lambda g: Datapath(g)) if budget is None else (lambda g: FoldedDatapath(g, budget))
+    if parsed is None:
+        build = lambda g: Datapath(g)
+    else:
+        given = {op: lat for kind, lat in parsed.kind_latencies.items() if lat is not None for op in UNIT_KINDS[kind]}
+        build = lambda g: FoldedDatapath(g, parsed.budget, given)
     return {"rollout": build(rollout).report(), "terminal": build(terminal).report()}
 
 
