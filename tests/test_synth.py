@@ -190,3 +190,29 @@ def test_tool_dies_with_a_killed_caller(tmp_path):
                 break
         assert time.monotonic() < deadline, f"tool {pid} outlived its killed caller"
         time.sleep(0.05)
+
+
+def test_zero_memory_init_dropped_for_yosys_only():
+    """An all-zero memory's ``initial`` block is dropped (block RAM holds zeros anyway); a memory with
+    any other word, and everything else, is kept."""
+    from amaranth.back import verilog
+    from amaranth.hdl import Module
+    from amaranth.lib.memory import Memory
+    from hw.synth.flow import drop_zero_memory_init
+    m = Module()
+    m.submodules.zeros = zeros = Memory(shape=2, depth=64, init=[])
+    m.submodules.table = table = Memory(shape=8, depth=4, init=[0, 0, 7, 0])
+    ports = []
+    for mem in (zeros, table):
+        read = mem.read_port(domain="sync")
+        ports += [read.addr, read.data]
+    write = zeros.write_port()
+    ports += [write.addr, write.data, write.en]
+    text = verilog.convert(m, ports=ports, name="t")
+    assert text.count("initial begin") == 2
+    kept = drop_zero_memory_init(text)
+    assert kept.count("initial begin") == 1 and "= 8'h07;" in kept and "zeros[63] = 2'h0;" not in kept
+    assert "zeros[63] = 2'h0;" in text
+    import difflib
+    removed = [line[1:].strip() for line in difflib.ndiff(text.splitlines(), kept.splitlines()) if line[:2] in ("- ", "+ ")]
+    assert removed == ["initial begin", *(f"zeros[{k}] = 2'h0;" for k in range(64)), "end"]
