@@ -12,7 +12,7 @@ import tempfile
 from collections import Counter
 from pathlib import Path
 
-from .flow import SynthUnit
+from .flow import SynthUnit, drop_zero_memory_init
 from .yosys import run_yosys
 
 __all__ = ["instance_counts", "units_from_hierarchy", "defining_files"]
@@ -91,7 +91,7 @@ def units_from_hierarchy(files, top):
         names = []
         for i, path in enumerate(files):
             names.append(f"f{i}_{path.name}")
-            (Path(tmp) / names[-1]).write_text(path.read_text())
+            (Path(tmp) / names[-1]).write_text(drop_zero_memory_init(path.read_text()))   # as synthesis reads it
         run_yosys(f"read_verilog {' '.join(names)}\nhierarchy -top {top}\nproc\nwrite_json hierarchy.json\n", tmp)
         design = json.loads((Path(tmp) / "hierarchy.json").read_text())["modules"]
     user = {name for name, mod in design.items() if not mod.get("attributes", {}).get("blackbox")}
