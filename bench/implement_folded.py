@@ -13,6 +13,7 @@ Usage::
     .venv/bin/python bench/implement_folded.py                                 # rollout at 1,1,1 (max latency)
     .venv/bin/python bench/implement_folded.py --stage terminal --budgets 1,1,1 4,4,1 --seeds 1
     .venv/bin/python bench/implement_folded.py --budgets addsub=4,mul=4,cmp=1 --latency default
+    .venv/bin/python bench/implement_folded.py --budgets 4,4,1 --placer static --router router2
     .venv/bin/python bench/implement_folded.py --glue      # the array's other modules (Yosys synth_ecp5 only)
     .venv/bin/python bench/implement_folded.py --predict   # fit and N = 200 iteration time from the rows so far
 
@@ -47,6 +48,7 @@ from hw.rollout.assemble import budget_at, terminal_ii     # noqa: E402
 from hw.rollout.timing import ArrayTiming                   # noqa: E402
 from hw.synth import ecp5                                   # noqa: E402
 from hw.synth.implement import IMPLEMENT_DIR, implement_design  # noqa: E402
+from hw.synth.nextpnr import PLACERS, ROUTERS               # noqa: E402
 from sim.datapath import hierarchical_datapath              # noqa: E402
 
 KINDS = ("addsub", "mul", "cmp")
@@ -71,8 +73,10 @@ def budget_tag(budget):
     return "spatial" if budget is None else "fold_" + "_".join(str(budget.get(k, 0)) for k in KINDS)
 
 
-def implement_stage(model_name, stage, budget, latency, device, seeds, timeout_s, yosys_only=False, stage_size=25):
-    """:func:`implement_design` result of one stage datapath, with the fold's schedule figures.
+def implement_stage(model_name, stage, budget, latency, device, seeds, timeout_s, yosys_only=False, stage_size=25,
+                    placer="heap", router="router1"):
+    """:func:`implement_design` result of one stage datapath, with the fold's schedule figures
+    (``placer``, ``router``: nextpnr's, as ``mppi-accel implement --placer --router``).
 
     ``yosys_only``: only the per-module ``synth_ecp5`` estimate (the datapath's own logic once, each
     core module times its instances; step (1) of :func:`implement_design`), no placement: counts
@@ -101,7 +105,7 @@ def implement_stage(model_name, stage, budget, latency, device, seeds, timeout_s
                   "lut4_pct": round(100 * estimate["lut4"] / ecp5.get_device(device).lut4, 4)}
     else:
         result = implement_design(files, name, device, seeds, timeout_s=timeout_s, jobs=1,
-                                  rollout_steps_per_cycle=None)
+                                  rollout_steps_per_cycle=None, router=router, placer=placer)
     fold = {"ii": 1, "latency_cycles": datapath.latency} if budget is None else {
         "ii": datapath.ii, "ii_bound": datapath.ii_bound, "latency_cycles": datapath.latency,
         "interleave": datapath.interleave, "mux_bits": datapath.mux_bits, "storage_bits": datapath.storage_bits,
@@ -111,7 +115,7 @@ def implement_stage(model_name, stage, budget, latency, device, seeds, timeout_s
             **fold, **{k: result.get(k) for k in ("fits", "lut4", "ff", "mult18", "dp16kd", "lutram", "lut4_pct",
                                                   "fmax_mhz", "fmax_best_mhz", "fmax_by_seed", "critical_path",
                                                   "pnr_seconds", "synth_seconds", "cached", "message", "tool",
-                                                  "yosys")},
+                                                  "yosys", "placer", "router")},
             "wall_s": round(time.monotonic() - wall, 1)}
 
 
@@ -173,6 +177,8 @@ def main(argv=None):
     parser.add_argument("--device", default="ecp5-85")
     parser.add_argument("--seeds", type=int, default=1)
     parser.add_argument("--timeout", type=float, default=None, help="seconds per nextpnr run")
+    parser.add_argument("--placer", default="heap", choices=PLACERS, help="nextpnr placer (default heap)")
+    parser.add_argument("--router", default="router1", choices=ROUTERS, help="nextpnr router (default router1)")
     parser.add_argument("--yosys-only", action="store_true", help="per-module synth_ecp5 counts, no placement")
     parser.add_argument("--glue", action="store_true", help="synthesise the array's non-datapath modules")
     parser.add_argument("--predict", action="store_true", help="predict the array's fit and time from --out")
@@ -190,7 +196,7 @@ def main(argv=None):
         return 0
     jobs = [lambda: array_glue(args.model, args.horizon, args.stage_size, args.max_rollouts, args.device)] if args.glue \
         else [lambda b=b: implement_stage(args.model, args.stage, b, args.latency, args.device, args.seeds, args.timeout,
-                                              args.yosys_only, args.stage_size)
+                                              args.yosys_only, args.stage_size, args.placer, args.router)
               for b in args.budgets]
     for job in jobs:
         row = job()
