@@ -3,14 +3,14 @@
 One control step is one batch through the AXI top (:mod:`hw.bus.regmap`, :mod:`hw.bus.top`). What
 the controller sends and receives in each mode (:data:`LINK_MODES`):
 
-``host_sampling``     N, x0, params, CTRL/STATUS; N input beats; N cost beats back.
-``onchip_sampling``   N, x0, params, the sampling words, CTRL/STATUS; one beat (the nominal); N cost beats back.
+``host_sampling``     N, x0, params, CTRL/STATUS; N rollouts' input beats; N cost beats back.
+``onchip_sampling``   N, x0, params, the sampling words, CTRL/STATUS; one rollout's (the nominal); N cost beats back.
 ``onchip_averaging``  as ``onchip_sampling`` plus the averaging registers (AVG_ENABLE, AVG_MODE,
                       AVG_TEMPERATURE, written every batch by the engine); u* back
                       (H x nu words and j_min, j_max, weight_sum, finite), no costs.
 
 Sizes: a register write is one 32-bit word (:data:`REGISTER_BYTES`, the address phase not counted);
-an input beat is H x nu float32 (``s_axis_u``); a cost beat and a u* result word are one 64-bit
+an input beat is K x nu float32, S beats a rollout (``s_axis_u``, H x nu float32 in all); a cost beat and a u* result word are one 64-bit
 ``m_axis_cost`` beat each (:data:`STREAM_BEAT_BYTES`). Control words: CTRL = START | IRQ_EN and
 STATUS = DONE (clear); completion is signalled by ``irq``, so no status is polled and nothing is read
 over AXI4-Lite. The cost parameters are written every step (the reference moves with the integral
@@ -81,7 +81,6 @@ def link_bytes(cfg, mode, n):
     onchip = mode != "host_sampling"
     regmap = RegisterMap(replace(cfg, sampling="onchip" if onchip else "host"), model.nx, model.nu, model.params.size)
     words = lambda prefix: sum(r.name.startswith(prefix) for r in regmap.registers)
-    beat = cfg.horizon * model.nu * 4
     to_chip = {"N": REGISTER_BYTES, "x0": REGISTER_BYTES * words("X0_"),
                "params": REGISTER_BYTES * words("PARAMS_")}
     if onchip:
@@ -89,7 +88,7 @@ def link_bytes(cfg, mode, n):
     if mode == "onchip_averaging":
         to_chip["weighting"] = REGISTER_BYTES * WEIGHTING_WORDS
     to_chip["control"] = REGISTER_BYTES * CONTROL_WRITES
-    to_chip["inputs"] = beat * (regmap.beats or n)
+    to_chip["inputs"] = 4 * regmap.beat_words * regmap.input_beats(n)
     if mode == "onchip_averaging":
         from_chip = {"u_star": STREAM_BEAT_BYTES * (cfg.horizon * model.nu + RESULT_SCALARS)}
     else:

@@ -48,7 +48,7 @@ async def run_batch(host, msg):
 async def serve(dut):
     spec = json.loads(open(os.environ["AXI_SPEC"]).read())
     conn = Client(os.environ["BRIDGE_ADDRESS"], family="AF_UNIX", authkey=os.environ["BRIDGE_AUTHKEY"].encode())
-    host = AxiHost(dut, spec["regmap"], spec["beat_bytes"])
+    host = AxiHost(dut, spec["regmap"], spec["beat_bytes"], spec["beats_per_rollout"])
     dut.s_axis_u_tvalid.value = 0
     await host.reset()
     conn.send({"ready": True})

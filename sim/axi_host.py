@@ -1,8 +1,9 @@
 """A host driver for the AXI top (:mod:`hw.bus.top`) over cocotbext-axi, shared by the AXI tests
 (:mod:`sim.axi_tb`) and the AXI bridge of :class:`sim.engines.RTLEngine` (:mod:`sim.axi_bridge_tb`).
 
-A batch: x0 and p as uint32 words, u as the bytes of the N input beats (beat i is rollout i's
-H * nu float32, little-endian, word t * nu + c channel c at step t).
+A batch: x0 and p as uint32 words, u as the bytes of the N * S input beats, little-endian
+(:func:`hw.rollout.loader.input_beats`: beats i * S .. i * S + S - 1 are rollout i's, one iteration
+each, K * nu float32).
 """
 
 import logging
@@ -23,13 +24,13 @@ class AxiHost:
     ----------
     dut : the cocotb handle of the AXI top.
     regmap : :meth:`hw.bus.regmap.RegisterMap.to_dict` of its shape.
-    beat_bytes : bytes of one ``s_axis_u`` beat (4 * H * nu).
+    beat_bytes : bytes of one ``s_axis_u`` beat (4 * K * nu).   beats_per_rollout : S.
     """
 
-    def __init__(self, dut, regmap, beat_bytes):
+    def __init__(self, dut, regmap, beat_bytes, beats_per_rollout):
         self.dut = dut
         self.regs = {r["name"]: r for r in regmap["registers"]}
-        self.beat_bytes = beat_bytes
+        self.beat_bytes, self.beats_per_rollout = beat_bytes, beats_per_rollout
         cocotb.start_soon(Clock(dut.aclk, 10, unit="ns").start())
         self.axil = AxiLiteMaster(AxiLiteBus.from_prefix(dut, "s_axil"), dut.aclk, dut.aresetn, reset_active_level=False)
         self.source = AxiStreamSource(AxiStreamBus.from_prefix(dut, "s_axis_u"), dut.aclk, dut.aresetn,
@@ -60,10 +61,10 @@ class AxiHost:
         return int.from_bytes(resp.data, "little")
 
     async def load(self, x0, p, u, n=None, writes=()):
-        """Write N (default: one rollout per beat of ``u``), x0, params and ``writes`` ((byte offset,
+        """Write N (default: one rollout per S beats of ``u``), x0, params and ``writes`` ((byte offset,
         value) pairs: the on-chip sampling words), send the inputs as one frame (TLAST on the last beat)."""
         beats = len(u) // self.beat_bytes
-        await self.write("N", beats if n is None else n)
+        await self.write("N", beats // self.beats_per_rollout if n is None else n)
         for k, word in enumerate(x0):
             await self.write(f"X0_{k}", word)
         for k, word in enumerate(p):

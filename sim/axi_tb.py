@@ -25,7 +25,7 @@ class TB(AxiHost):
     """The host driver, with the batches of the spec (``u`` in hex, ``golden`` uint32 costs)."""
 
     def __init__(self, dut):
-        super().__init__(dut, SPEC["regmap"], SPEC["beat_bytes"])
+        super().__init__(dut, SPEC["regmap"], SPEC["beat_bytes"], SPEC["beats_per_rollout"])
 
     async def load(self, batch):
         await super().load(batch["x0"], batch["p"], bytes.fromhex(batch["u"]))
@@ -124,41 +124,42 @@ async def back_pressure_and_irq(dut):
         assert dut.irq.value == int(irq)
         await tb.write("STATUS", 0b10)
         assert await tb.read("STATUS") == 0 and dut.irq.value == 0
-    # A beat beyond N waits in the source until N is written again, then lands.
+    # A rollout beyond N waits in the source until N is written again, then lands.
     tb.source.set_pause_generator(None)
     tb.source.pause = False                  # (the generator's last value would otherwise stay)
-    beat = bytes(tb.beat_bytes)
-    await tb.source.send(AxiStreamFrame(beat))
+    S = tb.beats_per_rollout
+    await tb.source.send(AxiStreamFrame(bytes(tb.beat_bytes * S)))
     await ClockCycles(dut.aclk, 20)
     assert dut.s_axis_u_tvalid.value == 1 and dut.s_axis_u_tready.value == 0
-    assert await tb.read("U_COUNT") == len(SPEC["batches"][-1]["golden"])
+    assert await tb.read("U_COUNT") == len(SPEC["batches"][-1]["golden"]) * S
     await tb.write("N", 1)
     await tb.source.wait()
-    assert await tb.read("U_COUNT") == 1 and await tb.read("STATUS") == 0
+    assert await tb.read("U_COUNT") == S and await tb.read("STATUS") == 0
 
 
 @cocotb.test()
 async def tlast_checked(dut):
-    """TLAST on a beat other than the N-th sets STATUS.ERR_TLAST (sticky, W1C); so does its absence."""
+    """TLAST on a beat other than the (N * S)-th sets STATUS.ERR_TLAST (sticky, W1C); so does its absence."""
     tb = TB(dut)
     await tb.reset()
-    beat = bytes(tb.beat_bytes)
+    S = tb.beats_per_rollout
+    rollout = bytes(tb.beat_bytes * S)                   # one rollout's S beats
     await tb.write("N", 3)
-    for _ in range(3):                                   # three one-beat frames: TLAST on every beat
-        await tb.source.send(AxiStreamFrame(beat))
+    for _ in range(3):                                   # three one-rollout frames: TLAST on beats S, 2S, 3S
+        await tb.source.send(AxiStreamFrame(rollout))
     await tb.source.wait()
     await ClockCycles(dut.aclk, 2)
     assert await tb.read("STATUS") == 0x80
     await tb.write("STATUS", 0x80)
     assert await tb.read("STATUS") == 0
     await tb.write("N", 2)
-    await tb.source.send(AxiStreamFrame(beat * 3))       # TLAST on beat 3: beat 2 lacks it
+    await tb.source.send(AxiStreamFrame(rollout * 3))    # TLAST on beat 3S: beat 2S lacks it
     await ClockCycles(dut.aclk, 30)
-    assert await tb.read("STATUS") == 0x80 and await tb.read("U_COUNT") == 2
-    await tb.write("N", 1)                               # writing N clears it; the third beat lands
+    assert await tb.read("STATUS") == 0x80 and await tb.read("U_COUNT") == 2 * S
+    await tb.write("N", 1)                               # writing N clears it; the third rollout lands
     await tb.source.wait()
     await ClockCycles(dut.aclk, 2)
-    assert await tb.read("STATUS") == 0 and await tb.read("U_COUNT") == 1
+    assert await tb.read("STATUS") == 0 and await tb.read("U_COUNT") == S
 
 
 @cocotb.test()

@@ -3,8 +3,8 @@
 Connects to the :class:`sim.engines.RTLEngine` listening at ``BRIDGE_ADDRESS`` (a Unix socket,
 ``multiprocessing.connection`` framing, key ``BRIDGE_AUTHKEY``), then for every ``batch`` message
 drives the array's host protocol (see :mod:`hw.rollout.array`): write N, x0, p (and any further
-``writes``, e.g. the on-chip sampling words); stream the N input sequences (one beat per rollout;
-on-chip sampling: the one nominal beat); pulse ``start``; collect (index, word) from ``o_cost`` with the requested back-pressure until
+``writes``, e.g. the on-chip sampling words); stream the N input sequences (S beats per rollout;
+on-chip sampling: the nominal's); pulse ``start``; collect (index, word) from ``o_cost`` with the requested back-pressure until
 ``done`` (N costs, or the result words of a batch averaged on chip: the testbench does not care
 which); reply with what it saw. A ``quit`` message ends the simulation.
 

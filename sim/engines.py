@@ -24,6 +24,7 @@ from hw.engine_protocol import EngineBase
 from hw.mppi.average import MppiResult
 from hw.mppi.weights import check_weighting
 from hw.rollout import build_array
+from hw.rollout.loader import input_beats
 
 from .runner import BUILD_ROOT, build, check_simulator, run_test
 
@@ -77,9 +78,9 @@ class RTLEngine(EngineBase):
         self._log = self._build_dir / "bridge.log"
         self._tmp = tempfile.TemporaryDirectory(prefix="bridge_")
         self._axi_spec = Path(self._tmp.name) / "axi_spec.json"
-        model = cfg.build_model()
-        self._axi_spec.write_text(json.dumps({"regmap": self.design.regmap.to_dict(),
-                                              "beat_bytes": 4 * cfg.horizon * model.nu}))
+        regmap = self.design.regmap
+        self._axi_spec.write_text(json.dumps({"regmap": regmap.to_dict(), "beat_bytes": 4 * regmap.beat_words,
+                                              "beats_per_rollout": cfg.stage_size}))
         address = str(Path(self._tmp.name) / "socket")
         key = secrets.token_hex(16)
         self._listener = Listener(address, family="AF_UNIX", authkey=key.encode())
@@ -122,7 +123,7 @@ class RTLEngine(EngineBase):
         ``extra_u``: (M, H, nu) input sequences sent after the N announced ones; ``poke_while_busy``: the
         cycle after start at which to pulse start, a register write and an input beat together.
         ``n``: the N written (default: one rollout per beat of ``u_seq``); ``writes``: (address, uint32)
-        register writes after p (on-chip sampling: ``u_seq`` is the one nominal beat, ``writes`` the
+        register writes after p (on-chip sampling: ``u_seq`` is the one nominal, ``writes`` the
         sampling words). ``words_out``: the words the batch sends on the cost stream (default n; the AXI
         bridge waits for a frame of that many beats; the native one collects until ``done``);
         ``cycle_limit``: cycles after start before the bridge gives up (default from the static schedule).
@@ -137,15 +138,15 @@ class RTLEngine(EngineBase):
         msg = {"cmd": "batch", "n": n, "n_addr": self.design.n_addr,
                "x0": x0.view(np.uint32).tolist(), "p": params.to_vector().view(np.uint32).tolist(),
                "writes": [list(w) for w in writes],
-               "u": _pack_rows(u_seq.reshape(u_seq.shape[0], -1).view(np.uint32)),   # one beat per rollout
+               "u": _pack_rows(input_beats(u_seq, self.cfg.stage_size)),             # S beats per rollout
                "ready_probability": self.ready_probability, "seed": self._seed,
                "words_out": n if words_out is None else words_out,
                "cycle_limit": 4 * self.design.batch_cycles(n) + 4 * n + 1000 if cycle_limit is None else cycle_limit}
         if poke_while_busy is not None:
             msg["poke_while_busy"] = int(poke_while_busy)
         if extra_u is not None:
-            extra = np.asarray(extra_u, dtype=np.float32).reshape(-1, u_seq[0].size)
-            msg["extra_u"] = _pack_rows(extra.view(np.uint32))
+            extra = np.asarray(extra_u, dtype=np.float32).reshape(-1, *u_seq.shape[1:])
+            msg["extra_u"] = _pack_rows(input_beats(extra, self.cfg.stage_size))
         return self._request(msg)
 
     def costs(self, x0, u_seq, params):

@@ -18,6 +18,7 @@ from hw.kernel import DoubleIntegrator, ParamLayout, tree_sum
 from hw.kernel.golden import rollout_costs
 from hw.rollout import ERR_BUSY, ERR_OVERFLOW, ERR_START, ArrayDesign, assemble_array
 from hw.rollout.array import check_widths
+from hw.rollout.loader import input_beats
 from hw.dataflow import ii_bound
 from hw.dataflow.modulo import UNIT_KINDS
 from hw.kernel import trace_stages
@@ -52,9 +53,9 @@ def bits(a):
     return [int(v) for v in np.atleast_1d(np.asarray(a, dtype=np.float32)).view(np.uint32)]
 
 
-def beat_word(row):
-    """One rollout's inputs (H, nu) as the i_u payload: float32 word t * nu + c at bits 32 (t * nu + c)."""
-    return int.from_bytes(np.ascontiguousarray(row, dtype=np.float32).reshape(-1).astype("<f4").tobytes(), "little")
+def rollout_beats(row, cfg):
+    """One rollout's inputs (H, nu) as its S ``i_u`` payloads (:func:`hw.rollout.loader.input_beats`)."""
+    return [int.from_bytes(beat.astype("<u4").tobytes(), "little") for beat in input_beats(row[None], cfg.stage_size)]
 
 
 class Host:
@@ -83,14 +84,15 @@ class Host:
         for port in (dut.cfg_we, dut.i_u.valid, dut.start):
             ctx.set(port, 0)
 
-    async def send(self, beat):
-        """Present one input beat until the array takes it: ``i_u.ready`` (registered state, so read
-        before the edge) is high on the beat's S-th cycle, or at once when the beat is dropped."""
-        while True:
-            ready = self.ctx.get(self.dut.i_u.ready)
-            await self.cycle(beat=beat)
-            if ready:
-                return
+    async def send(self, row, beats=None):
+        """Send a rollout's inputs (H, nu), its S beats (or the first ``beats`` of them), each held until
+        the array takes it (``i_u.ready``, read before the edge; always high)."""
+        for beat in rollout_beats(row, self.cfg)[:beats]:
+            while True:
+                ready = self.ctx.get(self.dut.i_u.ready)
+                await self.cycle(beat=beat)
+                if ready:
+                    break
 
     async def write(self, addr, value, **kw):
         await self.cycle(we=1, addr=addr, data=value, **kw)
@@ -103,11 +105,11 @@ class Host:
             await self.write(addr, value)
 
     async def load(self, x0, u, p, n=None):
-        """Announce N (default len(u)), write x0 and p, send one beat per rollout."""
+        """Announce N (default len(u)), write x0 and p, send the rollouts' beats."""
         await self.announce(len(u) if n is None else n)
         await self.registers(x0, p)
         for row in u:
-            await self.send(beat_word(row))
+            await self.send(row)
 
     def get(self, name):
         return self.ctx.get(getattr(self.dut, name))
@@ -247,11 +249,11 @@ def test_start_before_all_inputs(bench):
         await host.announce(3)
         await host.registers(x0, p)
         for row in u[:2]:
-            await host.send(beat_word(row))
+            await host.send(row)
         await host.cycle(start=1)                      # 2 of 3 loaded: refused
         await host.cycle()
         assert host.get("error") == ERR_START and not host.get("busy") and not host.transfers
-        await host.send(beat_word(u[2]))
+        await host.send(u[2])
         mark = len(host.transfers)
         await host.cycle(start=1)
         assert host.get("busy")
@@ -300,7 +302,7 @@ def test_invalid_n_refused(bench, n):
         await host.announce(n)
         await host.registers(x0, p)
         for row in u:
-            await host.send(beat_word(row))
+            await host.send(row)
         await host.cycle(start=1)
         for _ in range(3):
             await host.cycle()
@@ -319,7 +321,7 @@ def test_extra_inputs_dropped(bench):
 
     async def script(host):
         await host.load(x0, u, p)
-        await host.send(beat_word(np.ones_like(u[0])))
+        await host.send(np.ones_like(u[0]))
         assert host.get("error") == ERR_OVERFLOW
         mark = len(host.transfers)
         await host.cycle(start=1)
@@ -329,8 +331,28 @@ def test_extra_inputs_dropped(bench):
     bench.run(script)
 
 
+def test_input_beats_layout():
+    """Beat i * S + s, word k * nu + c is u[i, k * S + s, c] (built here by loops); with S = 1 or
+    K = 1 the beats, concatenated, are u's words in order; a horizon S does not divide is named."""
+    u = np.arange(1, 2 * 6 * 3 + 1, dtype=np.float32).reshape(2, 6, 3)      # N = 2, H = 6, nu = 3
+    words = u.view(np.uint32)
+    expect = np.zeros((2 * 3, 2 * 3), dtype=np.uint32)                       # S = 3, K = 2
+    for i in range(2):
+        for s in range(3):
+            for k in range(2):
+                for c in range(3):
+                    expect[i * 3 + s, k * 3 + c] = words[i, k * 3 + s, c]
+    beats = input_beats(u, 3)
+    assert beats.dtype == np.uint32 and beats.shape == expect.shape and (beats == expect).all()
+    for stage_size in (1, 6):
+        assert input_beats(u, stage_size).tobytes() == words.tobytes()
+    with pytest.raises(ValueError, match=r"\(2, 6, 3\).*S = 4"):
+        input_beats(u, 4)
+
+
 def test_reannounce_mid_load(bench):
-    """Writing N again rewinds the loader: the beats before it are forgotten."""
+    """Writing N again rewinds the loader: the beats before it are forgotten, a rollout cut short
+    among them (its first of S = 2 beats: the next rollout's first beat is its iteration 0 again)."""
     x0, p = problem(MODEL, 10)
     u = inputs(MODEL, CFG, 3, 10)
     junk = inputs(MODEL, CFG, 2, 11) * 7
@@ -338,7 +360,8 @@ def test_reannounce_mid_load(bench):
     async def script(host):
         await host.announce(3)
         for row in junk:
-            await host.send(beat_word(row))
+            await host.send(row)
+        await host.send(junk[0], beats=1)
         costs, _ = await host.batch(x0, u, p)          # announces 3 again, then loads u
         check(costs, MODEL, x0, u, p)
         assert host.get("error") == 0
@@ -374,7 +397,7 @@ async def _poke_n(host):
 
 
 def _poke_beat(host):
-    return host.cycle(beat=beat_word(np.full((CFG.horizon, MODEL.nu), 5.0, dtype=np.float32)))
+    return host.cycle(beat=rollout_beats(np.full((CFG.horizon, MODEL.nu), 5.0, dtype=np.float32), CFG)[0])
 
 
 @pytest.mark.parametrize("poke", [_poke_x0, _poke_p, _poke_n, _poke_beat], ids=["x0", "p", "N", "beat"])

@@ -16,6 +16,7 @@ from host.scenario import load_scenario, parse_overrides
 from hw.bus import RegisterMap
 from hw.config import ArrayConfig
 from hw.rollout import build_array
+from hw.rollout.loader import input_beats
 from sim.engines import RTLEngine
 from sim.runner import BUILD_ROOT, build, run_test
 
@@ -41,7 +42,7 @@ def make_batch(cfg, model, n, seed):
     p = Vector(rng.uniform(0.1, 2.0, model.params.size).astype(np.float32))
     golden = GoldenEngine(cfg).costs(x0, u, p).view(np.uint32)
     return {"x0": x0.view(np.uint32).tolist(), "p": p.words.view(np.uint32).tolist(),
-            "u": u.reshape(n, -1).astype("<f4").tobytes().hex(), "golden": golden.tolist()}
+            "u": input_beats(u, cfg.stage_size).astype("<u4").tobytes().hex(), "golden": golden.tolist()}
 
 
 @pytest.fixture(scope="module")
@@ -54,7 +55,7 @@ def test_axi_top_with_cocotbext_axi(design, simulator, tmp_path, record_property
     model = SHAPE.build_model()
     sizes = (SHAPE.max_rollouts, 3, 1, 5) if simulator == "verilator" else (SHAPE.max_rollouts, 1)   # Icarus: slower
     batches = [make_batch(SHAPE, model, n, seed) for seed, n in enumerate(sizes)]
-    spec = {"regmap": design.regmap.to_dict(), "beat_bytes": 4 * SHAPE.horizon * model.nu, "nmax": SHAPE.max_rollouts,
+    spec = {"regmap": design.regmap.to_dict(), "beat_bytes": 4 * design.regmap.beat_words, "beats_per_rollout": SHAPE.stage_size, "nmax": SHAPE.max_rollouts,
             "nx": model.nx, "n_params": model.params.size, "batches": batches}
     (tmp_path / "spec.json").write_text(json.dumps(spec))
     files = design.library.write(BUILD_ROOT / "verilog" / "array" / SHAPE.tag)

@@ -5,7 +5,7 @@ Every register is 32 bits wide at a byte address that is a multiple of 4. The ma
 generated shape (P, H, S, NMAX) and the model's sizes (nx, nu, n_params): identification registers
 hold them as read-only constants, and the x0 and params windows have one register per word. With
 on-chip sampling (``cfg.sampling == "onchip"``) a third window holds the sampling parameters (SEED,
-BATCH, SIGMA_c, U_MIN_c, U_MAX_c) and the input stream carries one beat per batch, the nominal.
+BATCH, SIGMA_c, U_MIN_c, U_MAX_c) and the input stream carries one rollout per batch, the nominal.
 With on-chip averaging (``cfg.averaging == "onchip"``) three more registers follow at 0x340
 (AVG_ENABLE, AVG_MODE, AVG_TEMPERATURE: :mod:`hw.rollout.array`); a batch with AVG_ENABLE set sends
 H * nu + 4 result words on ``m_axis_cost`` instead of N costs (TLAST on the last).
@@ -171,9 +171,18 @@ class RegisterMap:
         return self.cfg.horizon * self.nu + 4
 
     @property
-    def beats(self):
-        """Input beats per batch: ``None`` (N, one per rollout) or 1 (on-chip sampling: the nominal)."""
+    def beat_words(self):
+        """Float32 words of an ``s_axis_u`` beat: K * nu, one iteration of a rollout (:func:`hw.rollout.loader.input_beats`)."""
+        return self.cfg.horizon // self.cfg.stage_size * self.nu
+
+    @property
+    def rollouts_per_batch(self):
+        """Rollouts a batch's input stream carries: ``None`` (N) or 1 (on-chip sampling: the nominal)."""
         return 1 if self.onchip else None
+
+    def input_beats(self, n):
+        """``s_axis_u`` beats of a batch of ``n`` rollouts: S per rollout sent (the nominal's S on chip)."""
+        return self.cfg.stage_size * (self.rollouts_per_batch or n)
 
     def to_dict(self):
         return {"shape": self.cfg.tag, "addr_bits": ADDR_BITS, "data_bits": 32,
@@ -221,9 +230,11 @@ class RegisterMap:
         lines += [f"#define MPPI_X0_OFFSET(k) (0x{X0_BASE:03X}u + 4u * (k))", f"#define MPPI_X0_COUNT {self.nx}u",
                   f"#define MPPI_PARAMS_OFFSET(k) (0x{PARAMS_BASE:03X}u + 4u * (k))",
                   f"#define MPPI_PARAMS_COUNT {self.n_params}u", "",
-                  f"/* s_axis_u: one beat per {'batch (the nominal)' if self.onchip else 'rollout'}, {self.cfg.horizon * self.nu} float32 words (u[t][c] at word t * "
+                  f"/* s_axis_u: {self.cfg.stage_size} beat(s) per {'batch (the nominal)' if self.onchip else 'rollout'}, "
+                  f"{self.beat_words} float32 words each (beat s: u[k * {self.cfg.stage_size} + s][c] at word k * "
                   f"{self.nu} + c); m_axis_cost: 64 bits, rollout index in [15:0], cost (float32) in [63:32]. */",
-                  f"#define MPPI_U_BEAT_WORDS {self.cfg.horizon * self.nu}u", ""]
+                  f"#define MPPI_U_BEAT_WORDS {self.beat_words}u",
+                  f"#define MPPI_U_BEATS_PER_ROLLOUT {self.cfg.stage_size}u", ""]
         if self.averaging:
             lines += ["/* AVG_ENABLE set: m_axis_cost carries MPPI_RESULT_WORDS beats, index k in [15:0], word in "
                       "[63:32]: u*[t][c] at k = t * NU + c, then J_min, J_max, weight sum (float32), finite (uint32). */",

@@ -5,16 +5,15 @@ emitted module) keeps its ports and host protocol; this component drives them fr
 
 Ports (AMD's names, so IP packagers infer the interfaces): ``aclk``; ``aresetn`` (active low,
 synchronous); ``s_axil_*`` (AXI4-Lite slave, :mod:`hw.bus.axil`, register map
-:mod:`hw.bus.regmap`); ``s_axis_u_*`` (input sequences, one beat per rollout: H * nu float32,
-word t * nu + c is channel c at step t, as the array's ``i_u``); ``m_axis_cost_*`` (64-bit beats:
+:mod:`hw.bus.regmap`); ``s_axis_u_*`` (input sequences, S beats per rollout, beat s the rollout's iteration s: K * nu
+float32, word k * nu + c is channel c at step k * S + s, as the array's ``i_u``); ``m_axis_cost_*`` (64-bit beats:
 rollout index in [15:0], cost float32 bits in [63:32], ``tlast`` on the batch's N-th cost); ``irq``
 (level high while STATUS.DONE and CTRL.IRQ_EN are set; cleared by writing 1 to STATUS.DONE).
 
-Input back-pressure: ``s_axis_u_tready`` is high only while idle with fewer than N beats taken
-(and not in a cycle that writes a register to the array), on the last of the S cycles the array
-writes a beat into its banks in, so no beat is ever dropped and one takes S cycles; a beat whose
-``tlast`` differs from "this is beat N" sets STATUS.ERR_TLAST. A new batch needs N written again.
-With on-chip sampling the batch's input is one beat (the nominal, TLAST on it) and the sampling
+Input back-pressure: ``s_axis_u_tready`` is high only while idle with fewer than N * S beats taken
+(and not in a cycle that writes a register to the array), so no beat is ever dropped; a beat whose
+``tlast`` differs from "this is beat N * S" sets STATUS.ERR_TLAST. A new batch needs N written again.
+With on-chip sampling the batch's input is one rollout's S beats (the nominal, TLAST on the last) and the sampling
 registers (SEED, BATCH, SIGMA_c, U_MIN_c, U_MAX_c) write through to the array's. With on-chip
 averaging so do AVG_ENABLE, AVG_MODE and AVG_TEMPERATURE; a batch started with AVG_ENABLE bit 0 set
 sends H * nu + 4 result words on ``m_axis_cost`` (index k in [15:0], the word in [63:32]: u*[t][c]
@@ -53,7 +52,7 @@ class AxiTop(wiring.Component):
     def __init__(self, array, regmap, n_addr):
         cfg = regmap.cfg
         self._array, self.regmap, self.n_addr = array, regmap, n_addr
-        u_bits = 32 * cfg.horizon * regmap.nu
+        u_bits = 32 * regmap.beat_words
         if n_addr != regmap.nx + regmap.n_params:
             raise ValueError(f"array N address {n_addr} is not nx + n_params = {regmap.nx + regmap.n_params}")
         members = {"aclk": In(1), "aresetn": In(1)}
@@ -83,7 +82,7 @@ class AxiTop(wiring.Component):
 
         # Registers of the map (core domain).
         n = Signal(range(nmax + 1))
-        u_count = Signal(range(nmax + 1))
+        u_count = Signal(range(rm.input_beats(nmax) + 1))
         cost_count = Signal(range(max(nmax, rm.result_words if rm.averaging else 0) + 1))
         irq_en, done, err_tlast = Signal(), Signal(), Signal()
         x0 = Signal(data.ArrayLayout(32, nx))
@@ -93,7 +92,7 @@ class AxiTop(wiring.Component):
         n_a = len(rm.averaging_names)
         averaging = Signal(data.ArrayLayout(32, max(n_a, 1)))
         out_words = Mux(averaging[0][0], rm.result_words, n) if n_a else n   # beats on m_axis_cost per batch
-        beats = n if rm.beats is None else rm.beats            # input beats a batch needs
+        beats = rm.input_beats(n)                              # input beats a batch needs (n * S or S)
         busy = arr.busy
 
         # Writes: decode, answer, then act only on OKAY.
@@ -177,7 +176,6 @@ class AxiTop(wiring.Component):
                 m.d.comb += [bus.rd_data.eq(0), bus.rd_resp.eq(DECERR)]
 
         # Input stream: back-pressure instead of the array's drop-and-flag; TLAST checked.
-        # (A beat takes the array S cycles, ready on the last: TREADY waits for it, TDATA is held.)
         in_ok, open_ = Signal(), Signal()
         m.d.comb += [open_.eq(~busy & (u_count < beats) & ~cfg_we & ~start),
                      self.s_axis_u_tready.eq(open_ & arr.i_u.ready),

@@ -6,11 +6,11 @@ Host protocol (all on the rising clock edge, ``sync`` domain):
    state x0, ``nx .. nx+np-1`` the cost parameters p, :attr:`RolloutArray.n_addr` the batch size N
    (see :mod:`.regfile`). Writing N announces a batch: it clears ``done`` and ``error`` and rewinds
    the input counters. An N outside 1 .. NMAX announces no batch: start is refused until a valid N.
-2. Inputs: N beats on ``i_u``, one per rollout i = 0 .. N-1, each the rollout's whole input sequence
-   (H * nu float32, u[i, 0] first; float32 word t * nu + c is input channel c at step t). The beat
-   lands in all K stage banks of pipeline i mod P, one iteration per cycle: it takes S cycles, and
-   ``i_u.ready`` is high on its last (always with S = 1); the payload must stay put until then, as
-   on any stream. Beats beyond N are dropped in one cycle and set error bit 1 (``ERR_OVERFLOW``).
+2. Inputs: N rollouts i = 0 .. N-1 on ``i_u``, S beats each, one per iteration s = 0 .. S-1
+   (:func:`~.loader.input_beats`): beat s holds K * nu float32, word k * nu + c input channel c at
+   step k * S + s (with S = 1, the rollout's whole sequence, word t * nu + c at step t). A beat
+   lands in all K stage banks of pipeline i mod P the cycle it arrives; ``i_u.ready`` is always
+   high. Beats beyond N rollouts are dropped and set error bit 1 (``ERR_OVERFLOW``).
 3. ``start``: accepted in a cycle when idle, a valid N is announced and all its N inputs are
    loaded, and N is not being written in that same cycle; then ``busy`` rises and (rollout index,
    J) pairs leave on ``o_cost``, each rollout exactly once, in no fixed order. When all N have been
@@ -22,8 +22,8 @@ Host protocol (all on the rising clock edge, ``sync`` domain):
 
 On-chip sampling (``cfg.sampling == "onchip"``): after N come the sampling registers (seed, batch,
 sigma, u_min, u_max: :attr:`RolloutArray.sampling_addr` onwards, see :mod:`.regfile`), and the batch's
-inputs are **one** beat on ``i_u``, the nominal sequence (same layout), which lands in every
-pipeline's stages; each stage draws its rollouts' inputs from it. A start needs that one beat.
+inputs are **one** rollout's S beats on ``i_u``, the nominal sequence (same layout), which land in
+every pipeline's stages; each stage draws its rollouts' inputs from it. A start needs those beats.
 
 On-chip averaging (``cfg.averaging == "onchip"``, on-chip sampling too): after the sampling
 registers come three averaging registers (:attr:`RolloutArray.averaging_addr` onwards):
@@ -34,8 +34,8 @@ start takes AVG_ENABLE for its batch:
 - 0: the batch runs as without the unit: N costs on ``o_cost`` (``costs_sampled`` works unchanged).
 - 1: the costs go into the averaging unit (:class:`hw.mppi.averager.Averager`; ``o_cost`` is idle
   meanwhile), the N-th cost starts it with the batch's key and sigma / u_min / u_max (the sampling
-  registers), the nominal of the batch's beat (kept in an H * nu * 32-bit register, written when the
-  beat is taken), N, AVG_MODE and AVG_TEMPERATURE. When it is done, ``H * nu + 4`` result words
+  registers), the nominal of the batch's beats (kept in an H * nu * 32-bit register, each beat
+  shifted in as it is taken), N, AVG_MODE and AVG_TEMPERATURE. When it is done, ``H * nu + 4`` result words
   leave on ``o_cost`` in the cost layout (word number k in the index field, the 32-bit word in the
   cost field), k in order: k = t * nu + c is u*[t, c], then J_min, J_max, the weight sum (float32
   bits) and the finite count (uint32). ``busy`` stays high until the last result word is
@@ -62,7 +62,7 @@ Parts, composed here: :class:`~.regfile.RegisterFile` (x0, p, N), :class:`~.load
 """
 
 from amaranth.hdl import Cat, Module, Mux, Signal
-from amaranth.lib import data, stream, wiring
+from amaranth.lib import stream, wiring
 from amaranth.lib.wiring import In, Out
 
 from .arbiter import INDEX_BITS, CostArbiter, check_index_bits, output_layout
@@ -153,7 +153,7 @@ class RolloutArray(wiring.Component):
         self.idx_bits = index_bits(rollouts_per_pipeline)
         super().__init__({
             "cfg_we": In(1), "cfg_addr": In(ADDR_BITS), "cfg_data": In(32), "start": In(1),
-            "i_u": In(stream.Signature(beat_layout(nu, cfg.horizon))),
+            "i_u": In(stream.Signature(beat_layout(nu, cfg.horizon // cfg.stage_size))),
             "o_cost": Out(stream.Signature(output_layout())),
             "busy": Out(1), "done": Out(1), "error": Out(3),
         })
@@ -218,9 +218,12 @@ class RolloutArray(wiring.Component):
         avg, nu, H = self._averager, self.nu, self.cfg.horizon
         m.submodules.averager = avg
         costs, out = arbiter.o_cost, self.o_cost
-        nominal = Signal(data.ArrayLayout(32, H * nu))        # the batch's nominal, written with its beat
-        with m.If(loader.taken):
-            m.d.sync += nominal.eq(self.i_u.payload)
+        S, K = self.cfg.stage_size, H // self.cfg.stage_size
+        beats = Signal(32 * H * nu)                           # the nominal's S beats, beat s at words s * K * nu ..
+        with m.If(loader.bank.we):
+            m.d.sync += beats.eq(Cat(beats[32 * K * nu:], self.i_u.payload))
+        step_word = lambda t, c: beats.word_select(((t % S) * K + t // S) * nu + c, 32)   # u[t, c]
+        nominal = Cat(step_word(t, c) for t in range(H) for c in range(nu))
         with m.If(go):
             m.d.sync += avg_on.eq(regs.averaging[0][0])
         words = regs.sampling.as_value()

@@ -102,10 +102,10 @@ class ArrayDesign:
         return MppiCycles(rollouts, self.averager.cycles(n), self.n_results)
 
     def bytes_per_batch(self, n):
-        """Bytes the host sends the chip for a batch of ``n`` (32-bit register writes and input beats of
-        H x nu float32): N, x0, p, then n beats; on-chip sampling: the sampling words and one beat
-        (on-chip averaging: and the three averaging words)."""
-        beat = 4 * self.cfg.horizon * self.array.nu
+        """Bytes the host sends the chip for a batch of ``n`` (32-bit register writes and input beats,
+        H x nu float32 a rollout): N, x0, p, then n rollouts; on-chip sampling: the sampling words and
+        one rollout, the nominal (on-chip averaging: and the three averaging words)."""
+        beat = 4 * self.cfg.horizon * self.array.nu           # one rollout's S beats
         if self.n_sampling:
             return 4 * (self.n_addr + 1 + self.n_sampling + self.n_averaging) + beat
         return 4 * (self.n_addr + 1) + n * beat
@@ -121,8 +121,8 @@ class ArrayDesign:
         return 8 * (self.n_results if averaged and self.averager is not None else n)
 
     def load_cycles(self, n):
-        """Host cycles to load a batch: the register writes and one input beat per rollout, S cycles
-        each (on-chip sampling: the sampling words (and averaging words) too, and one beat, the nominal)."""
+        """Host cycles to load a batch: the register writes and S input beats per rollout, one cycle
+        each (on-chip sampling: the sampling words (and averaging words) too, and the nominal's S beats)."""
         beats = 1 if self.n_sampling else n
         return self.n_addr + 1 + (self.n_sampling + self.n_averaging if self.n_sampling else 0) + beats * self.cfg.stage_size
 

@@ -1,39 +1,57 @@
-"""The input loader: one beat on ``i_u`` per rollout, written into the stage banks of its pipeline.
+"""The input loader: one beat on ``i_u`` per iteration of a rollout, written into its pipeline's banks.
 
-Beat ``i`` (i = 0 .. N-1 in arrival order) is rollout i = j * P + q: it goes to pipeline q's banks,
-all K stages at once, one iteration per cycle: in cycle s = 0 .. S-1 of the beat, stage k's bank
-gets the nu inputs of step k * S + s at address (j, s) (:class:`~.interfaces.BankWrite`). The beat
-is taken on its S-th cycle (``i_u.ready`` high then; the source holds the payload meanwhile, as a
-stream source must), so a beat takes S cycles and the banks need no wide word: each stage reads
-one iteration's nu words, not S x nu behind an S-to-1 multiplexer (on the ECP5, S = 25 made that
-a 3,200-bit funnel from 89 block RAMs that nextpnr could not route). Nor does the loader select
-the iteration from the payload: iteration 0 is the payload's, the others come from a shift
-register per stage ((S - 1) x nu words, loaded on the beat's first cycle, one iteration shifted
-out per cycle), every bit reading one payload bit or its neighbour's (the S-to-1 multiplexer it
-replaces was 4,113 LUT4 at S = 25, nu = 4). With S = 1, ready is always high. ``loaded`` counts
-the beats taken since the last ``rewind`` (N announced) or ``consume`` (the batch finished); a beat is written while ``loaded < n``. A beat with no room is dropped in one
-cycle (ready high) and flagged on ``overflow``, or on ``refused`` while ``lock`` is high.
+A rollout's inputs arrive as S beats, one per iteration s = 0 .. S-1 (:func:`input_beats`): beat s
+holds the nu inputs of steps s, S + s, .. (K - 1) S + s, one for each of the K stages, the bank
+word each stage reads at address (j, s) (:class:`~.interfaces.BankWrite`). Rollout i = j * P + q
+(i = 0 .. N-1 in arrival order) goes to pipeline q's banks, local index j. Every beat is taken the
+cycle it arrives (``i_u.ready`` is always high) and written as it is: no beat is wider than the
+banks' write port, so the loader keeps nothing of it. (It used to take a rollout's whole H * nu
+word sequence as one beat, held by the source for S cycles, and shift out one iteration per
+cycle: at S = 25, nu = 4 a 3,200-bit port, a 3,072-bit shift register and its 2-to-1
+multiplexers, 6,300 flip-flops and 2,800 LUT4 of the folded (4, 4, 1) quadrotor array on the
+ECP5, next to the bank; the link carries the same bytes either way and a rollout still takes S
+cycles.) With S = 1 a beat is a whole rollout, as before.
 
-On-chip sampling (``beats_per_batch=1``): the batch is one beat, the nominal sequence, in the same
-layout; it is taken while ``loaded < 1`` and goes to word 0 (``addr`` 0) of every pipeline's banks
-(the array ignores ``target`` then and writes all pipelines).
+``loaded`` counts the rollouts whose last beat was taken since the last ``rewind`` (N announced)
+or ``consume`` (the batch finished); a beat is written while ``loaded < n``. A beat with no room is
+dropped and flagged on ``overflow``, or on ``refused`` while ``lock`` is high. A rewind also
+restarts the iteration count, so a rollout cut short by it is forgotten.
 
-Busy implies loaded == n (a start needs every beat, and N cannot be re-announced while busy), so a
+On-chip sampling (``rollouts_per_batch=1``): the batch is one rollout's beats, the nominal sequence, in
+the same layout; it is taken while ``loaded < 1`` and goes to rollout 0 (addresses (0, s)) of
+every pipeline's banks (the array ignores ``target`` then and writes all pipelines).
+
+Busy implies loaded == n (a start needs every rollout, and N cannot be re-announced while busy), so a
 beat while busy finds no room and changes nothing; ``lock`` only says which flag it raises.
 """
+
+import numpy as np
 
 from amaranth.hdl import Cat, Const, Module, Mux, Signal
 from amaranth.lib import data, stream, wiring
 from amaranth.lib.wiring import In, Out
 
-from .interfaces import BankWrite, index_bits, slice_bits
+from .interfaces import BankWrite, index_bits
 
-__all__ = ["InputLoader", "beat_layout"]
+__all__ = ["InputLoader", "beat_layout", "input_beats"]
 
 
-def beat_layout(nu, horizon):
-    """One rollout's inputs: H * nu float32, word t * nu + c is input channel c at step t."""
-    return data.ArrayLayout(32, nu * horizon)
+def beat_layout(nu, stages):
+    """One iteration s of a rollout's inputs: K * nu float32, word k * nu + c is input channel c at
+    step k * S + s (stage k's input at iteration s)."""
+    return data.ArrayLayout(32, nu * stages)
+
+
+def input_beats(u, stage_size):
+    """The ``i_u`` beats of rollouts ``u`` (N, H, nu) float32, as uint32 words (N * S, K * nu):
+    rows i * S .. i * S + S - 1 are rollout i's, row i * S + s word k * nu + c is ``u[i, k * S + s, c]``
+    (:func:`beat_layout`). With S = 1 or K = 1 the rows, concatenated, are ``u``'s words in order."""
+    u = np.ascontiguousarray(u, dtype=np.float32)
+    if u.ndim != 3 or stage_size < 1 or u.shape[1] % stage_size:
+        raise ValueError(f"inputs of shape {u.shape} are not (N, H, nu) with H a multiple of S = {stage_size}")
+    n, horizon, nu = u.shape
+    stages = horizon // stage_size
+    return u.view(np.uint32).reshape(n, stages, stage_size, nu).transpose(0, 2, 1, 3).reshape(n * stage_size, stages * nu)
 
 
 class InputLoader(wiring.Component):
@@ -41,35 +59,34 @@ class InputLoader(wiring.Component):
 
     Parameters
     ----------
-    nu, horizon : beat shape.   stage_size : S (K = horizon / S stages per pipeline).   pipelines : P.
+    nu, horizon : a rollout's shape.   stage_size : S (K = horizon / S stages per pipeline).   pipelines : P.
     rollouts_per_pipeline : R.   max_rollouts : NMAX.
-    beats_per_batch : ``None`` (one beat per rollout, ``n`` of them) or 1 (on-chip sampling: the nominal).
+    rollouts_per_batch : ``None`` (``n`` rollouts of S beats) or 1 (on-chip sampling: one, the nominal).
 
     Attributes
     ----------
-    i_u : In(stream.Signature(beat_layout(nu, horizon))), the host's beats; ready on a beat's last
-        cycle (always with S = 1, or when the beat is dropped).
-    n : In(range(NMAX + 1)), beats to take.   rewind, consume : In(1), restart counting from 0.
+    i_u : In(stream.Signature(beat_layout(nu, K))), the host's beats, S per rollout; always ready.
+    n : In(range(NMAX + 1)), rollouts to take.   rewind, consume : In(1), restart counting from 0.
     lock : In(1), beats are refused, not overflowing.
-    bank : Out(:class:`~.interfaces.BankWrite`), one iteration of the beat this cycle (``we``), for
-        the banks of pipeline ``target`` (one shared port rather than P copies): K x nu words.
-    taken : Out(1), the beat's last cycle: it is taken (``i_u.payload`` is the whole beat).
+    bank : Out(:class:`~.interfaces.BankWrite`), the beat taken this cycle (``we``), for the banks of
+        pipeline ``target`` (one shared port rather than P copies): K x nu words.
+    taken : Out(1), a rollout's last beat is taken this cycle.
     target : Out(range(P)), the pipeline of the beat.
     loaded_all : Out(1), loaded == n (on-chip sampling: loaded == 1).   overflow, refused : Out(1), a beat was dropped this cycle.
     """
 
-    def __init__(self, nu, horizon, stage_size, pipelines, rollouts_per_pipeline, max_rollouts, beats_per_batch=None):
-        if beats_per_batch not in (None, 1):
-            raise ValueError(f"beats_per_batch must be None (one per rollout) or 1 (the nominal), not {beats_per_batch!r}")
+    def __init__(self, nu, horizon, stage_size, pipelines, rollouts_per_pipeline, max_rollouts, rollouts_per_batch=None):
+        if rollouts_per_batch not in (None, 1):
+            raise ValueError(f"rollouts_per_batch must be None (N of them) or 1 (the nominal), not {rollouts_per_batch!r}")
         if stage_size < 1 or horizon % stage_size:
             raise ValueError(f"stage_size {stage_size!r} must be >= 1 and divide the horizon {horizon}")
-        self.beats_per_batch = beats_per_batch
+        self.rollouts_per_batch = rollouts_per_batch
         self.nu, self.stage_size, self.stages = nu, stage_size, horizon // stage_size
         self.pipelines = pipelines
         self.rpp = rollouts_per_pipeline
         self.max_rollouts = max_rollouts
         super().__init__({
-            "i_u": In(stream.Signature(beat_layout(nu, horizon))),
+            "i_u": In(stream.Signature(beat_layout(nu, self.stages))),
             "n": In(range(max_rollouts + 1)), "rewind": In(1), "consume": In(1), "lock": In(1),
             "bank": Out(BankWrite(index_bits(rollouts_per_pipeline), stage_size, nu * self.stages)),
             "target": Out(range(pipelines)), "taken": Out(1), "loaded_all": Out(1), "overflow": Out(1), "refused": Out(1),
@@ -81,34 +98,22 @@ class InputLoader(wiring.Component):
         load_q = self.target                            # the next beat's pipeline ...
         load_j = Signal(range(self.rpp + 1))            # ... and local index
         loaded = Signal(range(self.max_rollouts + 1))
-        expected = self.n if self.beats_per_batch is None else self.beats_per_batch
+        expected = self.n if self.rollouts_per_batch is None else self.rollouts_per_batch
         room = loaded < expected
-        S, width = self.stage_size, 32 * self.nu               # width: one iteration's inputs
+        S = self.stage_size
         if S == 1:
             s, last = Const(0, 0), Const(1)
         else:
             s = Signal(range(S))                                # the iteration written this cycle
             last = s == S - 1
         accept = Signal()
-        payload = self.i_u.payload.as_value()
-        slices = [payload[k * S * width:(k + 1) * S * width] for k in range(self.stages)]
-        m.d.comb += [self.i_u.ready.eq(~room | last), accept.eq(self.i_u.valid & room), self.taken.eq(accept & last),
+        m.d.comb += [self.i_u.ready.eq(1), accept.eq(self.i_u.valid & room), self.taken.eq(accept & last),
                      self.loaded_all.eq(loaded == expected),
                      self.overflow.eq(self.i_u.valid & ~room & ~self.lock),
                      self.refused.eq(self.i_u.valid & self.lock)]
         local = Signal(len(self.bank.addr) - len(s), name="local_index")    # load_j as the address wants it
         m.d.comb += local.eq(load_j)
-        m.d.comb += [self.bank.we.eq(accept), self.bank.addr.eq(Cat(s, local))]
-        if S == 1:
-            m.d.comb += self.bank.data.eq(Cat(*slices))
-        else:                                           # iteration s: the payload's at s = 0, then the shift register's
-            words = []
-            for k, word in enumerate(slices):
-                rest = Signal((S - 1) * width, name=f"rest{k}", reset_less=True)
-                with m.If(accept):
-                    m.d.sync += rest.eq(Mux(s == 0, word[width:], rest[width:]))
-                words.append(Mux(s == 0, word[:width], rest[:width]))
-            m.d.comb += self.bank.data.eq(Cat(*words))
+        m.d.comb += [self.bank.we.eq(accept), self.bank.addr.eq(Cat(s, local)), self.bank.data.eq(self.i_u.payload)]
         with m.If(self.rewind | self.consume):
             m.d.sync += [loaded.eq(0), load_q.eq(0), load_j.eq(0)]
             if S > 1:
