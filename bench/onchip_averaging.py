@@ -5,7 +5,7 @@
 Cycles (:meth:`hw.rollout.emit.ArrayDesign.mppi_cycles`, the model the RTL tests check against the
 simulation): start to the N-th cost at the averaging unit, the unit's passes, the result words.
 Bytes per control step each way, counted from the register map: host -> chip the register writes (N,
-x0, p, the sampling and averaging words, 4 bytes each) and the nominal beat (H x nu float32); chip ->
+x0, p, the sampling and averaging words, 4 bytes each) and the nominal (H x nu float32, S beats); chip ->
 host the result words (H x nu + 4), as 64-bit beats on AXI (``m_axis_cost``) and as the 48-bit
 (index, word) payload of the native ``o_cost``. On AXI two control writes more (CTRL = START | IRQ_EN,
 STATUS = DONE to clear), as :mod:`host.link` counts them. ``--synth``: Yosys xcup LUT / FF / DSP of the

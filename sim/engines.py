@@ -161,7 +161,7 @@ class RTLEngine(EngineBase):
         """J (n,) float32 of the n rollouts the array samples itself around ``nominal`` (H, nu) float32
         with ``sp`` (seed, batch, sigma, u_min, u_max: anything with ``words()``, e.g.
         :class:`host.mppi.SamplingParams`); see :mod:`hw.engine_protocol`. Over the bus go N, x0, p,
-        the 2 + 3 nu sampling words and one beat, the nominal; n costs come back."""
+        the 2 + 3 nu sampling words and the nominal (S beats); n costs come back."""
         if self.cfg.sampling != "onchip":
             raise ValueError(f"{self.design.top} takes its inputs from the host: build it with "
                              "ArrayConfig(sampling='onchip') for costs_sampled")
@@ -186,7 +186,7 @@ class RTLEngine(EngineBase):
         ``costs`` is ``None`` (the chip sends only the results).
 
         Needs an array built with ``ArrayConfig(averaging="onchip")``. Over the bus go N, x0, p, the
-        sampling words, AVG_ENABLE = 1, AVG_MODE, AVG_TEMPERATURE and one beat, the nominal; back
+        sampling words, AVG_ENABLE = 1, AVG_MODE, AVG_TEMPERATURE and the nominal (S beats); back
         come H * nu + 4 words (:mod:`hw.rollout.array`). Every bad argument (weighting, h, lam, the
         batch) raises before anything is sent to the simulator. The engine can run any number of
         batches in a row, averaged or not (:meth:`costs_sampled` clears AVG_ENABLE).

@@ -8,9 +8,10 @@ cycle it arrives (``i_u.ready`` is always high) and written as it is: no beat is
 banks' write port, so the loader keeps nothing of it. (It used to take a rollout's whole H * nu
 word sequence as one beat, held by the source for S cycles, and shift out one iteration per
 cycle: at S = 25, nu = 4 a 3,200-bit port, a 3,072-bit shift register and its 2-to-1
-multiplexers, 6,300 flip-flops and 2,800 LUT4 of the folded (4, 4, 1) quadrotor array on the
-ECP5, next to the bank; the link carries the same bytes either way and a rollout still takes S
-cycles.) With S = 1 a beat is a whole rollout, as before.
+multiplexers, 6,145 flip-flops and 3,077 LUT4 of the folded (4, 4, 1) quadrotor array on the
+ECP5, next to the bank; without them router2's level-off on that array fell from 4,843 overused
+wires to 1,474. The link carries the same bytes either way, and a rollout still takes S cycles.)
+With S = 1 a beat is a whole rollout, as before.
 
 ``loaded`` counts the rollouts whose last beat was taken since the last ``rewind`` (N announced)
 or ``consume`` (the batch finished); a beat is written while ``loaded < n``. A beat with no room is
