@@ -173,7 +173,7 @@ class RegisterMap:
     @property
     def beat_words(self):
         """Float32 words of an ``s_axis_u`` beat: K * nu, one iteration of a rollout (:func:`hw.rollout.loader.input_beats`)."""
-        return self.cfg.horizon // self.cfg.stage_size * self.nu
+        return self.cfg.stages * self.nu
 
     @property
     def rollouts_per_batch(self):

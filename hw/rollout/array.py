@@ -153,7 +153,7 @@ class RolloutArray(wiring.Component):
         self.idx_bits = index_bits(rollouts_per_pipeline)
         super().__init__({
             "cfg_we": In(1), "cfg_addr": In(ADDR_BITS), "cfg_data": In(32), "start": In(1),
-            "i_u": In(stream.Signature(beat_layout(nu, cfg.horizon // cfg.stage_size))),
+            "i_u": In(stream.Signature(beat_layout(nu, cfg.stages))),
             "o_cost": Out(stream.Signature(output_layout())),
             "busy": Out(1), "done": Out(1), "error": Out(3),
         })
@@ -218,7 +218,7 @@ class RolloutArray(wiring.Component):
         avg, nu, H = self._averager, self.nu, self.cfg.horizon
         m.submodules.averager = avg
         costs, out = arbiter.o_cost, self.o_cost
-        S, K = self.cfg.stage_size, H // self.cfg.stage_size
+        S, K = self.cfg.stage_size, self.cfg.stages
         beats = Signal(32 * H * nu)                           # the nominal's S beats, beat s at words s * K * nu ..
         with m.If(loader.bank.we):
             m.d.sync += beats.eq(Cat(beats[32 * K * nu:], self.i_u.payload))

@@ -71,7 +71,6 @@ class InputLoader(wiring.Component):
     lock : In(1), beats are refused, not overflowing.
     bank : Out(:class:`~.interfaces.BankWrite`), the beat taken this cycle (``we``), for the banks of
         pipeline ``target`` (one shared port rather than P copies): K x nu words.
-    taken : Out(1), a rollout's last beat is taken this cycle.
     target : Out(range(P)), the pipeline of the beat.
     loaded_all : Out(1), loaded == n (on-chip sampling: loaded == 1).   overflow, refused : Out(1), a beat was dropped this cycle.
     """
@@ -90,7 +89,7 @@ class InputLoader(wiring.Component):
             "i_u": In(stream.Signature(beat_layout(nu, self.stages))),
             "n": In(range(max_rollouts + 1)), "rewind": In(1), "consume": In(1), "lock": In(1),
             "bank": Out(BankWrite(index_bits(rollouts_per_pipeline), stage_size, nu * self.stages)),
-            "target": Out(range(pipelines)), "taken": Out(1), "loaded_all": Out(1), "overflow": Out(1), "refused": Out(1),
+            "target": Out(range(pipelines)), "loaded_all": Out(1), "overflow": Out(1), "refused": Out(1),
         })
 
     def elaborate(self, platform):
@@ -108,7 +107,7 @@ class InputLoader(wiring.Component):
             s = Signal(range(S))                                # the iteration written this cycle
             last = s == S - 1
         accept = Signal()
-        m.d.comb += [self.i_u.ready.eq(1), accept.eq(self.i_u.valid & room), self.taken.eq(accept & last),
+        m.d.comb += [self.i_u.ready.eq(1), accept.eq(self.i_u.valid & room),
                      self.loaded_all.eq(loaded == expected),
                      self.overflow.eq(self.i_u.valid & ~room & ~self.lock),
                      self.refused.eq(self.i_u.valid & self.lock)]
