@@ -22,7 +22,8 @@ from hw.rollout.loader import input_beats
 from hw.dataflow import ii_bound
 from hw.dataflow.modulo import UNIT_KINDS
 from hw.kernel import trace_stages
-from hw.rollout.assemble import array_timing, terminal_ii
+from hw.dataflow.fold import FoldedDatapath
+from hw.rollout.assemble import array_timing, budget_at, terminal_ii
 from hw.rollout.terminal import TerminalStage
 
 CFG = ArrayConfig(pipelines=2, horizon=2, stage_size=2, max_rollouts=4, model="double_integrator")
@@ -569,6 +570,27 @@ def test_terminal_ii():
     assert array_timing(ArrayConfig(horizon=25, stage_size=25, fold=Fold(addsub=5, mul=5, cmp=1))).terminal_ii == 51
     with pytest.raises(ValueError, match="terminal II 10 must be a multiple of the stages' 4"):
         TerminalStage(None, 10, 2, 1, 4, ii=10, up_ii=4)
+
+
+def test_folded_terminal_reads_its_own_copy_of_p():
+    """A folded terminal's datapath reads p from registers of the terminal's: a new p reaches the
+    datapath's port one clock edge later, all 32 bits of every word (double integrator, II 12)."""
+    _, graph = trace_stages(MODEL)
+    dp = FoldedDatapath(graph, budget_at(Fold(1, 1, 1).budget, graph, 12), ii=12)
+    stage = TerminalStage(dp, dp.latency, MODEL.nx, MODEL.params.size, 2, ii=12)
+    words = [np.uint32(0x3F800000 + 0x1111 * k) for k in range(MODEL.params.size)]
+    new = int.from_bytes(np.array(words, dtype="<u4").tobytes(), "little")
+    sim = Simulator(stage)
+    sim.add_clock(1e-6)
+
+    async def bench(ctx):
+        await ctx.tick()
+        ctx.set(stage.p.as_value(), new)
+        assert ctx.get(dp.p.as_value()) == 0                     # before the edge: the old copy
+        await ctx.tick()
+        assert ctx.get(dp.p.as_value()) == new
+    sim.add_testbench(bench)
+    sim.run()
 
 
 def test_folded_unpadded_loop_schedule_cycles():

@@ -2,7 +2,13 @@
 
 Folded (``ii > 1``): the slot is registered first (the last stage's slot leaves in the cycle before a
 phase 0, see :mod:`.timing`), so it enters the folded datapath on phase 0; the index travels through
-registers shifted once per ``ii`` cycles (:func:`~.phase.strided_delay`).
+registers shifted once per ``ii`` cycles (:func:`~.phase.strided_delay`). The parameters p are
+copied into registers of the stage's own (``p_r``), so the register file's p nets end at one
+flip-flop per bit here instead of at the folded multiplexers' gates spread over the terminal (on
+the ECP5 those nets were 10 % of router2's overuse in the (4, 4, 1) quadrotor array; with the copy
+the array's lowest overuse fell from 1,474 wires to 131). The copy lags p by one cycle, which no
+slot can see: the first reaches the terminal a whole pipeline (K x S loops) after a start, and p
+cannot change while the array is busy.
 
 Slower (a datapath folded at ``ii`` a multiple of the stages' ``up_ii``, e.g. the quadrotor's
 terminal on 1 addsub, 1 mul and 1 cmp unit at II 51 behind (5, 5, 1) stages at II 17): slots arrive
@@ -80,7 +86,9 @@ class TerminalStage(wiring.Component):
                          queue.r_en.eq(phase == self.ii - 1)]
             slot, valid = queue.r_data, queue.r_rdy & (phase == self.ii - 1)
         m.d.sync += [Cat(x_r, c_r, idx_r).eq(slot), valid_r.eq(valid)]
-        m.d.comb += [dp.x.eq(x_r), dp.c.eq(c_r), dp.p.eq(self.p), dp.i_valid.eq(valid_r)]
+        p_r = Signal.like(self.p, name="p_r", reset_less=True)       # the parameters, copied here
+        m.d.sync += p_r.eq(self.p)
+        m.d.comb += [dp.x.eq(x_r), dp.c.eq(c_r), dp.p.eq(p_r), dp.i_valid.eq(valid_r)]
         entering = phase == 0
         m.d.comb += [self.o_cost.payload.cost.eq(dp.j), self.o_cost.valid.eq(dp.o_valid),
                      self.o_cost.payload.index.eq(strided_delay(m, idx_r, entering, self.ii, self.latency, "idx"))]
