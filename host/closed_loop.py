@@ -14,7 +14,8 @@ Reference: each control step the cost parameters' reference position is the targ
 
 Engines are chosen by name (:data:`ENGINES`): ``golden`` is :class:`host.engines.GoldenEngine`;
 ``verilator`` and ``icarus`` are :class:`sim.engines.RTLEngine` on that simulator, imported only
-when asked for.
+when asked for; a flight on Verilator drives the array from C++ (``driver="native"``), on Icarus
+through cocotb.
 
 One vehicle: the engine's configuration (``engine.cfg.vehicle``, see :class:`hw.config.ArrayConfig`)
 is the vehicle the kernel and its RTL were built for; :func:`fly` takes it from there for the
@@ -68,7 +69,9 @@ def check_engine_name(name):
 def open_engine(name, cfg):
     """A rollout engine for array configuration ``cfg`` (use as a context manager)."""
     cls = engine_class(name)
-    return cls(cfg) if name == "golden" else cls(cfg, simulator=name)
+    if name == "golden":
+        return cls(cfg)
+    return cls(cfg, simulator=name, driver="native" if name == "verilator" else "cocotb")
 
 
 @dataclass

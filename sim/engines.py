@@ -5,8 +5,10 @@ configuration under ``build/``), starts the simulator once as a separate process
 :mod:`sim.bridge_tb` testbench, and sends it one batch per :meth:`RTLEngine.costs` call over a local
 socket, exactly as a host would talk to the accelerator over a bus. With ``bus="axi"`` the simulated
 top is the AXI shell (:mod:`hw.bus.top`) and :mod:`sim.axi_bridge_tb` drives it through
-cocotbext-axi. Same interface (:mod:`hw.engine_protocol`) and same bits as the golden engine; the RTL
-is built from the configuration's model and vehicle. An array built with on-chip averaging also runs
+cocotbext-axi. With ``driver="native"`` the native top runs under a C++ main instead of cocotb
+(:mod:`sim.native_bridge`: the same batches and replies for an always-ready host, 2.5x the cycles per
+second), which is what closed-loop flights on Verilator use. Same interface (:mod:`hw.engine_protocol`)
+and same bits as the golden engine; the RTL is built from the configuration's model and vehicle. An array built with on-chip averaging also runs
 :meth:`RTLEngine.mppi_step`, the whole MPPI iteration on the chip, with the golden engine's bits.
 """
 
@@ -26,9 +28,10 @@ from hw.mppi.weights import check_weighting
 from hw.rollout import build_array
 from hw.rollout.loader import input_beats
 
+from .native_bridge import NativeBridge
 from .runner import BUILD_ROOT, build, check_simulator, run_test
 
-__all__ = ["RTLEngine", "build_array_sim", "BUSES"]
+__all__ = ["RTLEngine", "build_array_sim", "BUSES", "DRIVERS"]
 
 
 def _pack_rows(bits):
@@ -37,13 +40,21 @@ def _pack_rows(bits):
 
 
 BUSES = ("native", "axi")
+#: What drives the simulated top: cocotb (:mod:`sim.bridge_tb` / :mod:`sim.axi_bridge_tb`, every
+#: simulator and protocol test) or a C++ main (:mod:`sim.native_bridge`, Verilator, native bus).
+DRIVERS = ("cocotb", "native")
+
+
+def _array_verilog(cfg):
+    """The array for ``cfg`` and its Verilog files (one per distinct module, under ``build/verilog/array``)."""
+    design = build_array(cfg)
+    return design, design.library.write(BUILD_ROOT / "verilog" / "array" / cfg.tag)
 
 
 def build_array_sim(cfg, simulator, bus="native"):
     """Emit and compile the array for ``cfg`` (``bus="axi"``: its AXI top); returns ``(design, runner, build_dir)``."""
     check_simulator(simulator)
-    design = build_array(cfg)
-    files = design.library.write(BUILD_ROOT / "verilog" / "array" / cfg.tag)
+    design, files = _array_verilog(cfg)
     top = design.axi_top if bus == "axi" else design.top
     build_dir = BUILD_ROOT / "sim" / simulator / top
     return design, build(simulator, files, top, build_dir), build_dir
@@ -60,20 +71,35 @@ class RTLEngine(EngineBase):
         (back-pressure on ``o_cost``; 1 = always ready).
     bus : {"native", "axi"}: drive the array's own ports (:mod:`sim.bridge_tb`), or its AXI top
         (:mod:`hw.bus.top`) through cocotbext-axi (:mod:`sim.axi_bridge_tb`).
+    driver : {"cocotb", "native"}: the testbench; ``"native"`` (Verilator, native bus, always-ready
+        host) is :mod:`sim.native_bridge`'s C++ main.
     """
 
-    def __init__(self, cfg=ArrayConfig(), simulator="verilator", ready_probability=1.0, seed=0, bus="native"):
+    def __init__(self, cfg=ArrayConfig(), simulator="verilator", ready_probability=1.0, seed=0, bus="native",
+                 driver="cocotb"):
         check_simulator(simulator)
         if not 0 < ready_probability <= 1:
             raise ValueError(f"ready_probability must be in (0, 1], not {ready_probability!r}")
         if bus not in BUSES:
             raise ValueError(f"Unknown bus {bus!r}; expected one of {', '.join(BUSES)}")
+        if driver not in DRIVERS:
+            raise ValueError(f"Unknown driver {driver!r}; expected one of {', '.join(DRIVERS)}")
+        if driver == "native" and (simulator, bus, ready_probability) != ("verilator", "native", 1.0):
+            raise ValueError(f"driver='native' runs Verilator on the native bus with an always-ready host, not "
+                             f"simulator={simulator!r}, bus={bus!r}, ready_probability={ready_probability!r}")
         super().__init__(cfg)
         self.simulator = simulator
         self.bus = bus
+        self.driver = driver
         self.ready_probability = ready_probability
         self._seed = seed
         self.last_cycles = None            # cycles from start to done of the last batch
+        if driver == "native":
+            self.design, files = _array_verilog(cfg)
+            self._native = NativeBridge(files, self.design.top, self.design.regmap.beat_words,
+                                        hierarchical=cfg.pipelines * cfg.stages > 1)
+            return
+        self._native = None
         self.design, self._runner, self._build_dir = build_array_sim(cfg, simulator, bus)
         self._log = self._build_dir / "bridge.log"
         self._tmp = tempfile.TemporaryDirectory(prefix="bridge_")
@@ -109,6 +135,8 @@ class RTLEngine(EngineBase):
                     c.send({"died": repr(self._sim_error)})
 
     def _request(self, msg):
+        if self._native is not None:
+            return self._native.request(msg)
         try:
             self._conn.send(msg)
             return self._conn.recv()
@@ -227,11 +255,16 @@ class RTLEngine(EngineBase):
 
     def start_pulse(self):
         """Pulse ``start`` alone; returns the error flags and busy after it (protocol tests, native bus)."""
-        if self.bus == "axi":
-            raise ValueError("start_pulse drives the native protocol; not available with bus='axi'")
+        if self.bus == "axi" or self.driver == "native":
+            raise ValueError("start_pulse drives the native protocol through cocotb; not available with "
+                             f"bus={self.bus!r}, driver={self.driver!r}")
         return self._request({"cmd": "start"})
 
     def close(self):
+        if getattr(self, "_native", None) is not None:
+            self._native.close()
+            self._native = None
+            return
         if getattr(self, "_conn", None) is not None:
             try:
                 self._conn.send({"cmd": "quit"})

@@ -8,13 +8,15 @@ the timescale Amaranth's Verilog lacks, keeps one build directory per design, an
 import fcntl
 import os
 import shutil
+import subprocess
 import tempfile
 from contextlib import contextmanager, nullcontext
 from pathlib import Path
 
 from cocotb_tools.runner import Verilator, VerilatorControlFile, get_results, get_runner
 
-__all__ = ["SIMULATORS", "REPO_ROOT", "BUILD_ROOT", "check_simulator", "build", "run_test", "verilator_env"]
+__all__ = ["SIMULATORS", "REPO_ROOT", "BUILD_ROOT", "check_simulator", "build", "run_test", "verilator_env",
+           "build_executable"]
 
 SIMULATORS = ("verilator", "icarus")
 REPO_ROOT = Path(__file__).resolve().parent.parent
@@ -133,3 +135,46 @@ def run_test(runner, toplevel, test_module, build_dir, *, extra_env=None, testca
     if total == 0 or failed:
         raise RuntimeError(f"cocotb {test_module} on {toplevel}: {failed} of {total} tests failed "
                            f"(log in {log_file or build_dir})")
+
+
+#: Wall-clock bound of one :func:`build_executable` run (Verilator and the C++ compiler), seconds.
+EXECUTABLE_BUILD_TIMEOUT_S = 900
+
+
+def build_executable(sources, toplevel, main_cpp, build_dir, *, prefix, args=(), hierarchical=False, what=None):
+    """A stand-alone Verilator executable of ``toplevel`` with the C++ main ``main_cpp``, built if stale.
+
+    ``sources``: the Verilog files; ``prefix``: the model's class name (``--prefix``), which the main
+    includes; ``args``: further Verilator arguments (``-CFLAGS ...``, ``-MAKEFLAGS ...``). The model is
+    compiled with this module's Verilator arguments, with ``--hierarchical`` only when
+    ``hierarchical`` (the modules marked as hierarchy blocks compiled once each). Rebuilt when a source, the main or the arguments changed; a lock keeps parallel callers from
+    building one directory twice; the build is bounded by :data:`EXECUTABLE_BUILD_TIMEOUT_S`.
+    Returns the executable's path (``build_dir/<prefix>``).
+    """
+    build_dir = Path(build_dir)
+    binary = build_dir / prefix
+    sources = [Path(s) for s in sources]
+    main_cpp = Path(main_cpp)
+    command = (["verilator", "--cc", "--exe", "--build", "-j", str(min(os.cpu_count() or 1, 4)), "--prefix", prefix,
+                "--top-module", toplevel, "--Mdir", str(build_dir)]
+               + [a for a in _VERILATOR_ARGS if hierarchical or a != "--hierarchical"] + list(args)
+               + [str(s) for s in sources] + [str(main_cpp)])
+    stamp = build_dir / "command.txt"
+    with _locked(build_dir):
+        newest_input = max(p.stat().st_mtime for p in [*sources, main_cpp])
+        if (binary.exists() and binary.stat().st_mtime >= newest_input and stamp.exists()
+                and stamp.read_text() == " ".join(command)):
+            return binary
+        verilator_env()
+        log = build_dir / "build.log"
+        with open(log, "w") as handle:
+            try:
+                done = subprocess.run(command, stdout=handle, stderr=subprocess.STDOUT,
+                                      timeout=EXECUTABLE_BUILD_TIMEOUT_S)
+            except subprocess.TimeoutExpired:
+                raise RuntimeError(f"Verilator build of {what or toplevel} ran past "
+                                   f"{EXECUTABLE_BUILD_TIMEOUT_S} s; log in {log}") from None
+        if done.returncode != 0 or not binary.exists():
+            raise RuntimeError(f"Verilator build of {what or toplevel} failed (exit {done.returncode}); log in {log}")
+        stamp.write_text(" ".join(command))
+    return binary

@@ -26,7 +26,7 @@ from hw.emit import write_verilog
 from hw.fp import MAX_LATENCY, REFERENCE, assert_no_flush_to_zero, core_name, make_core, resolve_latency
 from hw.fp.vectors import mixed_pairs
 
-from .runner import BUILD_ROOT, _locked, verilator_env
+from .runner import BUILD_ROOT, build_executable
 
 __all__ = ["DRIVER_SOURCE", "DEFAULT_CHUNK", "SHOWN_MISMATCHES", "Mismatch", "SoakResult", "build_driver",
            "CoreDriver", "soak", "plan"]
@@ -38,38 +38,23 @@ DRIVER_SOURCE = Path(__file__).with_name("soak_driver.cpp")
 DEFAULT_CHUNK = 1 << 20
 #: Mismatching pairs kept (the first ones) in a :class:`SoakResult`.
 SHOWN_MISMATCHES = 5
-_BUILD_TIMEOUT_S = 900
 
 
 def build_driver(op: str, latency: int | None = None) -> Path:
     """Path of the soak executable for ``op``'s core at ``latency`` (``None``: default), built if stale.
 
     The core's Verilog is written by :func:`hw.emit.write_verilog` (the file :mod:`sim.fp` simulates);
-    Verilator compiles it with the driver into ``build/soak/<core_name>/Vsoak`` (``--prefix Vsoak``,
-    ``-DFP_LATENCY=<latency>``, the model and the driver at ``-O2`` instead of verilated.mk's ``-Os``). Rebuilt when the Verilog or the driver source is newer than the
-    executable; a lock keeps parallel callers from building one directory twice.
+    :func:`sim.runner.build_executable` compiles it with the driver into ``build/soak/<core_name>/Vsoak``
+    (``--prefix Vsoak``, ``-DFP_LATENCY=<latency>``, the model and the driver at ``-O2`` instead of
+    verilated.mk's ``-Os``).
     """
     latency = resolve_latency(op, latency)
     name = core_name(op, latency)
     source = write_verilog(make_core(op, latency), name, BUILD_ROOT / "verilog" / "fp")
-    build_dir = BUILD_ROOT / "soak" / name
-    binary = build_dir / "Vsoak"
-    with _locked(build_dir):
-        newest_input = max(source.stat().st_mtime, DRIVER_SOURCE.stat().st_mtime)
-        if binary.exists() and binary.stat().st_mtime >= newest_input:
-            return binary
-        verilator_env()
-        command = ["verilator", "--cc", "--exe", "--build", "-j", "1", "--prefix", "Vsoak", "--top-module", name,
-                   "-O3", "--x-assign", "0", "--x-initial", "0", "-Wno-fatal", "--Mdir", str(build_dir),
-                   "-CFLAGS", f"-DFP_LATENCY={latency}", "-MAKEFLAGS", "OPT_FAST=-O2 OPT_GLOBAL=-O2",
-                   str(source), str(DRIVER_SOURCE)]
-        log = build_dir / "build.log"
-        with open(log, "w") as handle:
-            done = subprocess.run(command, stdout=handle, stderr=subprocess.STDOUT, timeout=_BUILD_TIMEOUT_S)
-        if done.returncode != 0 or not binary.exists():
-            raise RuntimeError(f"Verilator build of the soak driver for {name} failed (exit {done.returncode}); "
-                               f"log in {log}")
-    return binary
+    return build_executable([source], name, DRIVER_SOURCE, BUILD_ROOT / "soak" / name, prefix="Vsoak",
+                            args=["-O3", "-CFLAGS", f"-DFP_LATENCY={latency}",
+                                  "-MAKEFLAGS", "OPT_FAST=-O2 OPT_GLOBAL=-O2"],
+                            what=f"the soak driver for {name}")
 
 
 def _check_operands(a: np.ndarray, b: np.ndarray) -> None:

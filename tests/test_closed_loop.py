@@ -1,5 +1,7 @@
 """End-to-end equivalence: MPPI flown on the simulated RTL and on the golden model, same seed, gives
-byte-identical command sequences and trajectories."""
+byte-identical command sequences and trajectories. The RTL here runs under the cocotb bridge
+(``RTLEngine``'s default driver); the C++ driver that ``open_engine("verilator")`` gives a flight is
+flown in tests/test_onchip_sampling.py."""
 
 from dataclasses import replace
 
@@ -11,6 +13,7 @@ from host.plant import hover_state
 from host.scenario import load_scenario, parse_overrides
 from hw.config import Fold
 from hw.kernel.quadrotor import QuadrotorParams
+from sim.engines import RTLEngine
 
 pytestmark = pytest.mark.xdist_group("array_p2_h6_s3")   # beside test_array.py's tests of this shape
 
@@ -24,7 +27,7 @@ def test_rtl_and_golden_fly_identically(simulator, steps, record_property):
     cfg = scenario.array_config()
     flights = {}
     for name in ("golden", simulator):
-        with open_engine(name, cfg) as engine:
+        with (open_engine(name, cfg) if name == "golden" else RTLEngine(cfg, simulator)) as engine:
             flights[name] = fly(scenario, engine, progress=False)
     golden, rtl = flights["golden"], flights[simulator]
     assert golden.commands.shape == (steps, 4)
@@ -48,7 +51,7 @@ def test_non_default_vehicle_flies_identically_on_rtl(record_property):
     scenario = load_scenario("reach", parse_overrides(HEAVY_ARRAY))
     cfg = replace(scenario.array_config(), vehicle=HEAVY)
     flights = {}
-    with open_engine("golden", cfg) as golden, open_engine("verilator", cfg) as rtl:
+    with open_engine("golden", cfg) as golden, RTLEngine(cfg, "verilator") as rtl:
         assert all(name.startswith(("fp32_", cfg.model_tag, f"mppi_array_{cfg.tag}", f"mppi_axi_{cfg.tag}"))
                    for name in rtl.design.library.texts)
         assert rtl.design.top == "mppi_array_p1_h3_s3_n8_quadrotor_v83cccdd0"
@@ -81,7 +84,7 @@ def test_folded_array_flies_identically(record_property):
     cfg = replace(scenario.array_config(), fold=Fold(addsub=4, mul=4, cmp=1))
     flights = {}
     for name in ("golden", "verilator"):
-        with open_engine(name, cfg) as engine:
+        with (open_engine(name, cfg) if name == "golden" else RTLEngine(cfg, name)) as engine:
             flights[name] = fly(scenario, engine, progress=False)
             if name == "verilator":
                 assert engine.design.ii == 21 and engine.design.top.endswith("_f4_4_1")

@@ -162,12 +162,16 @@ PARAMS = CostParams.default((0.2, 0.1, 0.3)).with_box((0.0, -0.1, 0.1), (0.3, 0.
 
 @pytest.fixture(scope="module")
 def onchip_engines():
+    """RTL engines by (cfg, simulator, driver), started once per module; ``driver="native"`` is what
+    ``open_engine("verilator", cfg)`` gives a flight."""
     started = {}
 
-    def get(cfg, simulator="verilator"):
-        if (cfg, simulator) not in started:
-            started[cfg, simulator] = RTLEngine(cfg, simulator)
-        return started[cfg, simulator]
+    def get(cfg, simulator="verilator", driver="cocotb"):
+        if (cfg, simulator, driver) not in started:
+            started[cfg, simulator, driver] = (open_engine(simulator, cfg) if driver == "native"
+                                               else RTLEngine(cfg, simulator, driver=driver))
+            assert started[cfg, simulator, driver].driver == driver
+        return started[cfg, simulator, driver]
     yield get
     for engine in started.values():
         engine.close()
@@ -216,19 +220,51 @@ ON_CHIP_AVERAGING = ["averaging=onchip", "weighting=lambda", "lambda=1.0"]   # t
 
 
 @RTL
+def test_native_driver_replies_as_the_cocotb_bridge(onchip_engines, record_property):
+    """The C++ driver (sim/native_bridge.py) and the cocotb bridge give the same reply to the same
+    batch: costs, the averaged results and the cycle count; the native driver stops at the cycle
+    limit, and what it cannot do is refused before anything is built."""
+    native, cocotb = onchip_engines(SHAPE_A, driver="native"), onchip_engines(SHAPE_A)
+    sp = SamplingParams(seed=5, batch=2)
+    for n in (1, 16):
+        j = [e.costs_sampled(X0, NOMINAL, sp, PARAMS, n).view(np.uint32) for e in (native, cocotb)]
+        assert np.array_equal(j[0], j[1]) and np.array_equal(j[0], _golden_costs(SHAPE_A, sp, n))
+        assert native.last_cycles == cocotb.last_cycles
+    results = [e.mppi_step(X0, NOMINAL, sp, PARAMS, 16, weighting="lambda", lam=0.5) for e in (native, cocotb)]
+    assert results[0].u_star.tobytes() == results[1].u_star.tobytes() and native.last_cycles == cocotb.last_cycles
+    assert [results[0].j_min, results[0].weight_sum, results[0].finite] == \
+        [results[1].j_min, results[1].weight_sum, results[1].finite]
+    with open_engine("verilator", SHAPE_A) as fresh:          # a batch cut short leaves its array busy
+        reply = fresh.run_batch(X0, NOMINAL[None], PARAMS, n=16, writes=fresh._sampling_writes(sp.words(), 0),
+                                cycle_limit=5)
+    assert reply["error_message"].startswith("array not done 5 cycles after start") and reply["cycles"] == 6
+    for kwargs, message in [({"driver": "python"}, "Unknown driver 'python'"),
+                            ({"driver": "native", "simulator": "icarus"}, "driver='native' runs Verilator"),
+                            ({"driver": "native", "bus": "axi"}, "driver='native' runs Verilator"),
+                            ({"driver": "native", "ready_probability": 0.5}, "always-ready host")]:
+        with pytest.raises(ValueError, match=message):
+            RTLEngine(SHAPE_A, **kwargs)
+    with pytest.raises(ValueError, match="start_pulse drives the native protocol through cocotb"):
+        native.start_pulse()
+    record_property("vectors", ("native driver vs cocotb bridge, batches", 5))
+
+
+@RTL
 @pytest.mark.parametrize("simulator, steps, averaging", [("verilator", 30, "host"), ("verilator", 30, "onchip"),
                                                          ("icarus", 3, "onchip")])
 def test_onchip_closed_loop_rtl_and_golden_fly_identically(onchip_engines, simulator, steps, averaging,
                                                            record_property):
     """On-chip sampling, the host averaging the reconstructed inputs (float64) or the chip averaging
-    (float32, u* read back): RTL and golden fly byte-identically, and differently from the other way."""
+    (float32, u* read back): RTL and golden fly byte-identically, and differently from the other way.
+    On Verilator the array is driven from C++, as every flight on Verilator is (``open_engine``)."""
     duration = [f"duration_s={steps * 0.02:.2f}"]
     scenario = load_scenario("obstacle", parse_overrides(SMALL_ARRAY + duration +
                                                          (ON_CHIP_AVERAGING if averaging == "onchip" else [])))
     cfg = scenario.array_config()
     assert replace(cfg, averaging="onchip") == SHAPE_A               # the RTL: the same array with the unit
     golden = fly(scenario, open_engine("golden", cfg), progress=False)
-    rtl = fly(scenario, onchip_engines(SHAPE_A, simulator), progress=False)
+    rtl = fly(scenario, onchip_engines(SHAPE_A, simulator, "native" if simulator == "verilator" else "cocotb"),
+              progress=False)
     assert golden.commands.shape == (steps, 4)
     assert golden.commands.tobytes() == rtl.commands.tobytes()
     assert golden.states.tobytes() == rtl.states.tobytes()
