@@ -4,7 +4,7 @@ Amaranth emits one Verilog module per *instance*: a datapath of 150 float cores 
 adder 40 times. :class:`ModuleLibrary` instead emits a component the first time its module name is
 asked for and hands back a :class:`BlackBox` with the same ports, which elaborates to an
 ``Instance`` of that module by name; parents built from black boxes therefore contain only their own
-logic, and the Verilog size no longer grows with the number of instances.
+logic, and the Verilog size does not grow with the number of instances.
 
 The same split serves the lint (``sim.lint``): :func:`port_stub` turns an emitted module into a
 port-only stand-in and :func:`instantiated` names the modules a text instantiates, so each distinct

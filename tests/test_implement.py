@@ -101,7 +101,7 @@ def test_bad_input_is_named_before_any_tool(tmp_path, monkeypatch, capsys):
 def test_router_and_placer_choices_reach_nextpnr_and_keep_default_commands():
     from hw.synth.nextpnr import nextpnr_command
     default = nextpnr_command("x.json", "ecp5-85", 1, 250.0)
-    assert "--router" not in default and "--placer" not in default     # earlier cache keys stay valid
+    assert "--router" not in default and "--placer" not in default     # nor in a default run's cache key
     assert nextpnr_command("x.json", "ecp5-85", 1, 250.0, router="router1", placer="heap") == default
     chosen = nextpnr_command("x.json", "ecp5-85", 1, 250.0, router="router2", placer="static")
     assert chosen[chosen.index("--router") + 1] == "router2" and chosen[chosen.index("--placer") + 1] == "static"

@@ -157,7 +157,7 @@ def test_int_ops_are_plain_logic():
 
 
 def test_quick_statistics():
-    """200,000 draws; bounds about 5 standard errors. Seen failing on three broken generators: 6
+    """200,000 draws; bounds about 5 standard errors. Fails on three broken generators: 6
     Threefry rounds (neighbouring seeds correlated at 0.048), the table scaled by 1.01 (variance
     1.021), draws 0 and 1 reading the same bits (neighbouring channels correlated at 0.33)."""
     stats = _bench().noise_statistics(200_000)

@@ -1,5 +1,6 @@
 #!/bin/sh
-# Regenerate every file in docs/figures/ (golden engine, ~90 s on one core). Run from the repository root:
+# Regenerate the flight figures and tables in docs/figures/ (golden engine, ~90 s on one core; the other
+# files and their commands: docs/figures/README.md). Run from the repository root:
 #   sh docs/figures/regenerate.sh
 # The flights are deterministic (fixed seeds); only the wall times in the tables and metrics.json vary.
 set -e

@@ -12,9 +12,9 @@ Two nominals (``SAMPLING_MODES``):
 Smoother sampling (``correlation`` a, 0 <= a < 1): the noise of each sequence is an AR(1) process
 along the horizon, e_0 = n_0, e_t = a e_{t-1} + sqrt(1 - a^2) n_t, n_t white N(0, 1): every step
 keeps the standard deviation sigma, but neighbouring steps are correlated (a) so a sequence's torque
-noise no longer averages out over the horizon: its attitude, hence its lateral excursion, wanders
-about sqrt((1 + a) / (1 - a)) times further (a = 0.8: 3x), which lets a 0.5 s horizon see round a
-wall. With a = 0 (the default) the draws are the white ones, bit for bit.
+noise does not average out over the horizon as white noise does: its attitude, hence its lateral
+excursion, wanders about sqrt((1 + a) / (1 - a)) times further (a = 0.8: 3x), which lets a 0.5 s
+horizon see round a wall. With a = 0 (the default) the draws are the white ones, bit for bit.
 
 The noise is drawn in float64 from the caller's seeded :class:`numpy.random.Generator`, added to the
 nominal, clipped to [u_min, u_max] and only then cast to float32: the engine never sees an input the

@@ -11,7 +11,7 @@ Two weightings (``WEIGHTINGS``), both computed in float64 from the float32 costs
 ``median`` (normalized by a robust spread)
     w_i = exp(-h (J_i - J_min) / (J_med - J_min)), J_med the median of the finite costs: as
     ``normalized``, but a few rollouts with very high cost (those through the obstacle box, which
-    pay its flat penalty at every step inside) no longer set the scale. With ``normalized`` they make
+    pay its flat penalty at every step inside) do not set the scale. With ``normalized`` they make
     J_max - J_min large, every rollout that misses the box gets a weight close to 1 and the average
     is nearly the plain mean of the samples (the controller loses its authority exactly next to the
     obstacle); here the median rollout gets exp(-h) whatever the outliers. When J_med == J_min

@@ -22,15 +22,14 @@ Hardware, per the schedule:
   core per comparison the graph uses, its result picked by phase). Each operand port has a
   multiplexer over the values the unit reads: an AND-OR, each value gated by its enable registers,
   one per 8-bit lane (:data:`MUX_LANES`), each lane's loaded from its own phase ring (at most one
-  is on, so no select is encoded: on ECP5 a
-  binary select built from the phase bits cost the (8, 8, 1) quadrotor terminal 10,266 LUT4,
-  3,113 PFUMX and 1,491 L6MUX21, the AND-OR 6,557 / 764 / 54, cores included).
+  is on, so no select is encoded: on ECP5 a binary select built from the phase bits cost the
+  (8, 8, 1) quadrotor terminal 10,266 LUT4, 3,113 PFUMX and 1,491 L6MUX21, the AND-OR 6,557, 764
+  and 54, cores included).
   A unit of latency ``L >= 1`` registers its operands after the multiplexers and holds a core of
   latency ``L - 1``: the unit's latency (so the schedule) is unchanged, and the multiplexer is
   timed to its own register instead of in series with the core's first section (on ECP5, the
   quadrotor rollout at (1, 1, 1) and the cores' maximum latencies: 58 MHz with the multiplexer
-  feeding the core directly). A register on the selects instead bought nothing there (54 MHz, and
-  3,000 more LUT4, as Yosys no longer merges the phase decoder into the multiplexers).
+  feeding the core directly).
 - Storage for live values, per reader: every value (unit result, input word, logic result) that a
   unit reads after the cycle it appears is captured, for that unit, in a chain of registers enabled
   once per ``ii`` cycles on the value's ready phase by that unit's own phase copy (a ring for its
@@ -42,9 +41,8 @@ Hardware, per the schedule:
   keep chains of their own the same way. Per reader, not one chain per value shared by every reader:
   a unit's multiplexers then read only its own registers, and what crosses the datapath is each
   producer's 32-bit result travelling once to each unit that reads it (the quadrotor rollout at
-  (5, 5, 1): 150 producer -> unit connections, against 307 with one chain per value shared by its
-  readers: 104 producer -> chain, 153 chain -> port, 50 live), for more bits (8,805 against 6,917
-  there, the cores at their maximum latencies; 5,221 against 4,677 at (1, 1, 1) and the defaults). Registers rather than
+  (5, 5, 1), cores at their maximum latencies: 150 producer -> unit connections against 307 with
+  shared chains, for 8,805 storage bits against 6,917). Registers rather than
   ``amaranth.lib.memory``: every tapped value is read on fixed phases, and most chains are 1-3 words
   long, too short for a memory to save anything over its addressing (see :attr:`storage_bits`).
 - Logic and integer operations are dedicated logic on tapped values, reading them on the cycle the
@@ -241,8 +239,7 @@ class FoldedDatapath(wiring.Component):
             """A register high exactly on ``owner``'s phases ``phases``: loaded from the phase bits
             (of ``lane``'s ring) one cycle before (so a phase bit drives a few such registers, each
             driving its own gates, not every gate read on that phase: as direct enables, the phase
-            bits of the (6, 6, 1) quadrotor were its most congested nets, 16,173 of 95,164 units of
-            router2 overuse on 146 nets)."""
+            bits of the (6, 6, 1) quadrotor were its most congested nets, 17 % of router2's overuse)."""
             if ii == 1:
                 return Const(int(0 in phases), 1)
             phase = ring(owner, lane)
@@ -257,9 +254,9 @@ class FoldedDatapath(wiring.Component):
             the phase bits and a ``Switch`` on it cost the (8, 8, 1) terminal 2.3x the LUT4). A
             32-bit multiplexer is :data:`MUX_LANES` lanes of 8 bits, each with its own enable
             registers, loaded from its own copy of the phase ring (copies Yosys cannot merge):
-            one enable driving all 32 bits' gates was a net spanning the whole port, and those
-            enables were the most congested nets of the (5, 5, 1) quadrotor array (21 % of router2's
-            overuse at its first iteration, on 190 of 27,258 nets)."""
+            one enable driving all 32 bits' gates is a net spanning the whole port, and such enables
+            were the most congested nets of the (5, 5, 1) quadrotor array (21 % of router2's
+            first-iteration overuse)."""
             width = len(target)
             lanes = MUX_LANES if width % MUX_LANES == 0 else 1
             step = width // lanes
@@ -281,10 +278,9 @@ class FoldedDatapath(wiring.Component):
         def store(i):
             """Capture node ``i`` once per ``ii`` cycles, on its ready phase, into each reader's chain.
             The write enables come from a ring of their own (``<unit>_phase_w``): loaded from lane 0's,
-            an enable on the phases of a multiplexer input equal to a chain's was merged with it by
-            Yosys, and the (4, 4, 1) quadrotor's lane-0 enables drove 69 loads on average (up to 754,
-            chains' clock enables), against 14 for the other lanes', and were the most congested nets
-            router2 had left (613 of 8,768 units of overuse at its 12th iteration, on 63 nets)."""
+            Yosys merged a chain's enable with a multiplexer input's on the same phases, and in the
+            (4, 4, 1) quadrotor those lane-0 enables (69 loads on average, against 14 for the other
+            lanes') were the most congested nets router2 left."""
             for reader in readers.get(i, ()):
                 key, tag = (i, reader), f"n{i}_{reader_name(reader)}"
                 regs = [Signal(len(live[i]), name=f"{tag}_s{j}", reset_less=True) for j in range(self._depth[key])]

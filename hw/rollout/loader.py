@@ -5,13 +5,10 @@ holds the nu inputs of steps s, S + s, .. (K - 1) S + s, one for each of the K s
 word each stage reads at address (j, s) (:class:`~.interfaces.BankWrite`). Rollout i = j * P + q
 (i = 0 .. N-1 in arrival order) goes to pipeline q's banks, local index j. Every beat is taken the
 cycle it arrives (``i_u.ready`` is always high) and written as it is: no beat is wider than the
-banks' write port, so the loader keeps nothing of it. (It used to take a rollout's whole H * nu
-word sequence as one beat, held by the source for S cycles, and shift out one iteration per
-cycle: at S = 25, nu = 4 a 3,200-bit port, a 3,072-bit shift register and its 2-to-1
-multiplexers, 6,145 flip-flops and 3,077 LUT4 of the folded (4, 4, 1) quadrotor array on the
-ECP5, next to the bank; without them router2's level-off on that array fell from 4,843 overused
-wires to 1,474. The link carries the same bytes either way, and a rollout still takes S cycles.)
-With S = 1 a beat is a whole rollout, as before.
+banks' write port, so the loader keeps nothing of it (a rollout as one H * nu beat shifted out
+over S cycles needs a 3,072-bit shift register next to the bank at S = 25, nu = 4; without it
+router2's level-off on the folded (4, 4, 1) quadrotor array on the ECP5 fell from 4,843 overused
+wires to 1,474). With S = 1 a beat is a whole rollout.
 
 ``loaded`` counts the rollouts whose last beat was taken since the last ``rewind`` (N announced)
 or ``consume`` (the batch finished); a beat is written while ``loaded < n``. A beat with no room is

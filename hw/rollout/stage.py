@@ -55,9 +55,8 @@ def bank_lanes(width, depth):
     block RAM port at that depth (:data:`BLOCK_RAM_WIDTHS`), so each memory is one block RAM wide and
     its read data go straight to the datapath. One ``width``-bit memory is left to Yosys to tile: at
     the (4, 4, 1) quadrotor array's 8,192 x 128 bits it chose 2,048 x 9 (15 wide, 4 deep: 60 DP16KD)
-    and a 4-to-1 multiplexer over the 60 read ports, 660 LUT4 and 287 of the nets router2 still found
-    congested at its 12th iteration, in the middle of the datapath; as 64 memories of 8,192 x 2 it
-    is 64 DP16KD and no multiplexer."""
+    and a 4-to-1 multiplexer over the 60 read ports, 660 LUT4 among router2's congested nets in the
+    middle of the datapath; as 64 memories of 8,192 x 2 it is 64 DP16KD and no multiplexer."""
     fits = [w for d, w in sorted(BLOCK_RAM_WIDTHS.items()) if depth <= d]
     lane = fits[0] if fits else 1                   # deeper than one block RAM: one bit wide, cascaded
     return [(lo, min(lane, width - lo)) for lo in range(0, width, lane)]

@@ -4,11 +4,10 @@ Folded (``ii > 1``): the slot is registered first (the last stage's slot leaves 
 phase 0, see :mod:`.timing`), so it enters the folded datapath on phase 0; the index travels through
 registers shifted once per ``ii`` cycles (:func:`~.phase.strided_delay`). The parameters p are
 copied into registers of the stage's own (``p_r``), so the register file's p nets end at one
-flip-flop per bit here instead of at the folded multiplexers' gates spread over the terminal (on
-the ECP5 those nets were 10 % of router2's overuse in the (4, 4, 1) quadrotor array; with the copy
-the array's lowest overuse fell from 1,474 wires to 131). The copy lags p by one cycle, which no
-slot can see: the first reaches the terminal a whole pipeline (K x S loops) after a start, and p
-cannot change while the array is busy.
+flip-flop per bit here instead of at the folded multiplexers' gates spread over the terminal (the
+copy took the lowest router2 overuse of the (4, 4, 1) quadrotor array on the ECP5 from 1,474
+wires to 131). The copy lags p by one cycle, which no slot can see: the first reaches the terminal
+a whole pipeline (K x S loops) after a start, and p cannot change while the array is busy.
 
 Slower (a datapath folded at ``ii`` a multiple of the stages' ``up_ii``, e.g. the quadrotor's
 terminal on 1 addsub, 1 mul and 1 cmp unit at II 51 behind (5, 5, 1) stages at II 17): slots arrive

@@ -26,8 +26,8 @@ Memories initialised to zero: Yosys gets them without their ``initial`` blocks
 (:func:`drop_zero_memory_init`), as block RAM holds zeros after configuration unless told otherwise
 (ECP5 ``DP16KD`` ``INITVAL`` and Xilinx ``INIT`` default to 0), so the netlist is the same; Yosys
 spends minutes on one statement per word (the P = 1, H = 25, S = 25, NMAX = 256 input bank's 64
-memories of 8,192 words: over 3 minutes and 3.5 GB in its Verilog frontend before this, 2 s for
-eight of them without).
+memories of 8,192 words: over 3 minutes and 3.5 GB in its Verilog frontend with the blocks, 2 s
+for eight of them without).
 
 Families (:data:`FAMILIES`): ``"xcup"`` (the above) and ``"ecp5"``, Yosys ``synth_ecp5`` (flattened;
 :mod:`.ecp5` counts LUT4/FF/MULT18/... instead of the Xilinx cells, no logic depth), whose mapped

@@ -58,8 +58,8 @@ def nextpnr_version():
     return text.splitlines()[0] if text else binary
 
 
-#: nextpnr's routers: ``router1`` (its default; what every figure before ``--router`` used) and
-#: ``router2`` (negotiated congestion, far faster to converge on large, congested designs).
+#: nextpnr's routers: ``router1`` (its default) and ``router2`` (negotiated congestion, far faster to
+#: converge on large, congested designs).
 ROUTERS = ("router1", "router2")
 
 
@@ -70,10 +70,9 @@ def check_router(router):
     return router
 
 
-#: nextpnr's placers: ``heap`` (analytic, its default; what every figure before ``--placer`` used),
-#: ``static`` (electrostatic, filler cells spread the design over the die: on the (4, 4, 1)
-#: quadrotor array router2 started from 34,608 overused wires against 37,532) and ``sa``
-#: (simulated annealing alone, slow on large designs).
+#: nextpnr's placers: ``heap`` (analytic, its default), ``static`` (electrostatic, filler cells spread
+#: the design over the die: on the (4, 4, 1) quadrotor array router2 started from 34,608 overused
+#: wires against 37,532) and ``sa`` (simulated annealing alone, slow on large designs).
 PLACERS = ("heap", "static", "sa")
 
 
@@ -89,8 +88,8 @@ def nextpnr_command(netlist, device, seed, freq_mhz, report="report.json", log="
     """The nextpnr-ecp5 argument list (without the binary): out of context, a clock target, one seed.
 
     ``--timing-allow-fail``: a clock below the target is a result to report, not an error. The
-    router and placer are named only when they are not nextpnr's defaults, so earlier cache keys
-    stay valid.
+    router and placer are named only when they are not nextpnr's defaults, so a default run's
+    command (and cache key) carries no ``--router`` or ``--placer``.
     """
     device = get_device(device)
     chosen = [] if check_placer(placer) == "heap" else ["--placer", placer]
