@@ -30,7 +30,8 @@ test: $(STAMP) iverilog
 ## demo: the main job: MPPI flies the obstacle scenario, every rollout on the Verilator-simulated RTL
 # (N = 200, 10 s, on-chip sampling; the array driven from C++, sim/native_bridge.py), into build/demo/
 demo: $(STAMP) iverilog
-	$(BIN)/mppi-accel run obstacle --engine verilator --set sampling_source=onchip --out build/demo
+	$(BIN)/mppi-accel run obstacle --engine verilator --set sampling_source=onchip \
+	  --set array.pipelines=1 --set array.stage_size=25 --out build/demo
 
 # Array shape for make verilog / make synth / make implement (defaults: one pipeline over the paper's
 # horizon of 25); FOLD=addsub=4,mul=4,cmp=1 folds its datapaths onto that many shared float units
@@ -62,7 +63,7 @@ UNIT   ?= rollout
 DEVICE ?= ecp5-85
 SEEDS  ?= 3
 implement: $(STAMP)
-	-$(BIN)/mppi-accel implement --unit $(UNIT) $(SHAPE) --device $(DEVICE) --seeds $(SEEDS)
+	$(BIN)/mppi-accel implement --unit $(UNIT) $(SHAPE) --device $(DEVICE) --seeds $(SEEDS)
 	$(BIN)/python bench/implement_cores.py --device $(DEVICE) --seeds $(SEEDS)
 
 ## implement-folded: ECP5 place and route of the folded quadrotor datapaths on FOLD_BUDGETS, and the array's fit

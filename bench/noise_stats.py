@@ -40,7 +40,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from hw.kernel.noise import TAIL_END, sample  # noqa: E402
 
 STEPS, CHANNELS = 25, 4
-#: Bounds of issue 11 (for >= 10,000,000 draws).
+#: The statistical bounds the generator must meet (for >= 10,000,000 draws).
 BOUNDS = {"|mean|": 1e-3, "|variance - 1|": 2e-3, "KS distance": 0.01, "|correlation|": 2e-3}
 AXES = ("seed", "batch", "rollout", "step", "channel")
 PLURAL = {"seed": "seeds", "batch": "batches", "rollout": "rollouts", "step": "steps", "channel": "channels"}

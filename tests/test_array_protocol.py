@@ -8,6 +8,7 @@ it takes most of the time), reset before each test.
 """
 
 import random
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -221,9 +222,7 @@ def test_batch_sizes_and_cycles(bench):
 def design_cycles(built, n):
     """The cycle bound from start to done for N = n: the static schedule to the last FIFO write, then
     one cost per cycle out and 4 cycles of FIFO, output register and done (as tests/test_array.py)."""
-    d = ArrayDesign(CFG, "", None, built.array, built.rollout_latency, built.terminal_latency, built.loop_cycles,
-                    built.rollouts_per_pipeline, built.array.n_addr, built.settle_cycles)
-    return d.batch_cycles(n) + n + 4
+    return ArrayDesign.of(built, cfg=CFG, top="", library=None).batch_cycles(n) + n + 4
 
 
 def test_back_pressure(bench):
@@ -652,3 +651,21 @@ def test_bank_lanes_one_block_ram_wide():
         assert sum(w for _, w in lanes) == 100
         fit = min(d for d in BLOCK_RAM_WIDTHS if d >= depth)
         assert max(w for _, w in lanes) == BLOCK_RAM_WIDTHS[fit]
+
+
+QUAD = dict(pipelines=1, horizon=4, stage_size=2, max_rollouts=16)
+
+
+@pytest.mark.parametrize("fold", [None, Fold(addsub=4, mul=4, cmp=1)], ids=["spatial", "folded"])
+@pytest.mark.parametrize("sampling, averaging", [("host", "host"), ("onchip", "host"), ("onchip", "onchip")])
+def test_array_timing_is_the_built_arrays(fold, sampling, averaging):
+    """:func:`hw.rollout.assemble.array_timing` (schedules only, nothing built) gives the timing of the
+    array :func:`assemble_array` builds, for every kind of array: spatial or folded, host or on-chip
+    sampling (whose rollout datapath holds the sampler), host or on-chip averaging. The built array's
+    timing is checked against simulation by the schedule tests above and, on chip, by
+    tests/test_onchip_averaging.py."""
+    cfg = ArrayConfig(**QUAD, fold=fold, sampling=sampling, averaging=averaging)
+    built = assemble_array(cfg, cfg.build_model())
+    assert array_timing(cfg) == built.timing
+    if sampling == "onchip":            # the sampler is part of the rollout datapath's schedule
+        assert built.timing.rollout_latency != array_timing(replace(cfg, sampling="host", averaging="host")).rollout_latency

@@ -307,11 +307,11 @@ def test_tiny_graph_amaranth_sim(units, ii):
 
 # -- Verilator / Icarus: folded stages against the golden model, all 32 bits ---------------------------
 
-#: (model, simulator, budget) -> vectors per stage: what the suite runs (each Verilator build of a
-#: folded quadrotor stage costs about a minute). ``bench/fold_bit_exact.py`` runs the issue's full counts.
+#: (model, simulator, budget) -> vectors per stage: what the suite runs, the most shared budget of the
+#: small model on both simulators and the quadrotor at (4, 4, 1) (each Verilator build of a folded
+#: quadrotor stage costs about a minute; the folded arrays of tests/test_array.py cover more budgets).
+#: ``bench/fold_bit_exact.py`` runs the full counts at three budgets.
 CASES = {("double_integrator", "verilator", (1, 1, 1)): 2_000,
-         ("double_integrator", "verilator", (2, 2, 1)): 2_000,
-         ("double_integrator", "verilator", (4, 4, 1)): 2_000,
          ("double_integrator", "icarus", (1, 1, 1)): 300,
          ("quadrotor", "verilator", (4, 4, 1)): 2_000}
 

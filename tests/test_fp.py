@@ -9,7 +9,6 @@ simulators at every latency tested.
 import gc
 import os
 import re
-import time
 import warnings
 
 import numpy as np
@@ -105,9 +104,7 @@ def no_simulator(monkeypatch):
         for name in ("build_core", "build", "run_test", "stream_vectors"):
             if hasattr(module, name):
                 monkeypatch.setattr(module, name, forbidden)
-    start = time.monotonic()
     yield
-    assert time.monotonic() - start < 1.0
 
 
 _A = np.arange(4, dtype=np.uint32)

@@ -79,7 +79,7 @@ def _check_rtl_against_golden(engine, cases, record_property, what):
             # the bridge counts from the start cycle to the first cycle done is high, as the model; a
             # folded start waits 0 .. align - 1 cycles for the phase (the model: align - 1). Folded, the
             # model can also be one cycle short: measured on (2, 4, 4) at n = 11 (6 + 5 rollouts, the
-            # last group holding pipeline 0's alone), not modelled (README, issue 12 notes).
+            # last group holding pipeline 0's alone), not modelled.
             late = 1 if ii > 1 else 0
             assert model.total - (align - 1) <= engine.last_cycles <= model.total + late, (n, engine.last_cycles, model)
         assert want.finite > 0 or np.array_equal(got.u_star.view(np.uint32), nom.view(np.uint32))

@@ -145,6 +145,7 @@ from host.closed_loop import fly, open_engine                      # noqa: E402
 from host.engines import GoldenEngine                               # noqa: E402
 from host.mppi import CostParams                                    # noqa: E402
 from host.scenario import load_scenario, parse_overrides            # noqa: E402
+from hw.rollout.assemble import array_timing                       # noqa: E402
 from sim.engines import RTLEngine                                   # noqa: E402
 
 RTL = pytest.mark.xdist_group("onchip_p1_h4_s2")
@@ -230,6 +231,9 @@ def test_native_driver_replies_as_the_cocotb_bridge(onchip_engines, record_prope
         j = [e.costs_sampled(X0, NOMINAL, sp, PARAMS, n).view(np.uint32) for e in (native, cocotb)]
         assert np.array_equal(j[0], j[1]) and np.array_equal(j[0], _golden_costs(SHAPE_A, sp, n))
         assert native.last_cycles == cocotb.last_cycles
+        # the static schedule of the sampled datapaths, without building them: done is high the cycle
+        # after the n-th cost's transfer (SHAPE_A is spatial, so no alignment wait)
+        assert native.last_cycles == array_timing(SHAPE_A).drain_cycles(n) + 1
     results = [e.mppi_step(X0, NOMINAL, sp, PARAMS, 16, weighting="lambda", lam=0.5) for e in (native, cocotb)]
     assert results[0].u_star.tobytes() == results[1].u_star.tobytes() and native.last_cycles == cocotb.last_cycles
     assert [results[0].j_min, results[0].weight_sum, results[0].finite] == \

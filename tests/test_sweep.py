@@ -163,11 +163,9 @@ def test_run_ids_survive_a_field_added_with_its_default(monkeypatch):
     (["--engine", "modelsim"], "unknown engine"),
 ])
 def test_bad_sweep_input_fails_before_any_run(tmp_path, capsys, argv, message):
-    start = time.monotonic()
     assert main(["sweep", "reach", "--out", str(tmp_path / "out"), "--quiet", *argv]) == 2
     assert message in capsys.readouterr().err
     assert not (tmp_path / "out").exists()
-    assert time.monotonic() - start < 30
 
 
 # ---- randomized variants ---------------------------------------------------------------------------

@@ -22,7 +22,7 @@ from .stage import RolloutStage
 from .terminal import TerminalStage
 from .timing import ArrayTiming, loop_cycles
 
-__all__ = ["AssembledArray", "assemble_array", "array_timing", "inline"]
+__all__ = ["AssembledArray", "assemble_array", "array_timing", "stage_graphs", "inline"]
 
 
 def inline(name, build, separate=False):
@@ -94,10 +94,20 @@ def _compiler(cfg, rollout_graph, terminal_graph, latencies, core):
                                                core_factory=core, ii=at), ii
 
 
+def stage_graphs(cfg, model):
+    """``(rollout_graph, terminal_graph)``: the graphs the array's datapaths are compiled from, the
+    rollout step with its sampler (:func:`hw.kernel.sampling.trace_sampled_stage`) under on-chip sampling."""
+    rollout_graph, terminal_graph = trace_stages(model)
+    if cfg.sampling == "onchip":
+        rollout_graph = trace_sampled_stage(model)
+    return rollout_graph, terminal_graph
+
+
 def array_timing(cfg, latencies=None):
     """The :class:`~.timing.ArrayTiming` of the array :func:`assemble_array` builds for ``cfg``, from the
-    datapaths' schedules alone (no component is built: well under a second for the quadrotor)."""
-    rollout_graph, terminal_graph = trace_stages(cfg.build_model())
+    schedules of the same datapaths (:func:`stage_graphs`) alone: no component is built, well under a
+    second for the quadrotor."""
+    rollout_graph, terminal_graph = stage_graphs(cfg, cfg.build_model())
     if cfg.fold is None:
         resolved = {op: resolve_latency(op, (latencies or {}).get(op)) for op in CORE_OPS}
         figures = []
@@ -146,10 +156,8 @@ def assemble_array(cfg, model, latencies=None, instance=inline, name=None):
     """
     name = name or model.name
     check_widths(cfg, model.nx, model.params.size, model.nu)
-    rollout_graph, terminal_graph = trace_stages(model)
+    rollout_graph, terminal_graph = stage_graphs(cfg, model)
     onchip = cfg.sampling == "onchip"
-    if onchip:
-        rollout_graph = trace_sampled_stage(model)
     core = lambda op, latency: instance(core_name(op, latency), lambda: make_core(op, latency))
     compile_graph, ii = _compiler(cfg, rollout_graph, terminal_graph, latencies, core)
 

@@ -70,6 +70,18 @@ class ArrayDesign:
     n_results: int = 0            # on-chip averaging: result words per averaged batch (H * nu + 4)
     terminal_ii: int = 0          # the terminal datapath's II when slower than ``ii`` (0: ``ii``)
 
+    @classmethod
+    def of(cls, built, **fields):
+        """The design of an assembled array (:class:`~.assemble.AssembledArray`): its figures, with
+        ``fields`` (``cfg``, ``top``, ``library``, ``axi_top``, ``regmap``) beside them."""
+        array = built.array
+        return cls(**fields, array=array, rollout_latency=built.rollout_latency,
+                   terminal_latency=built.terminal_latency, loop_cycles=built.loop_cycles,
+                   rollouts_per_pipeline=built.rollouts_per_pipeline, n_addr=array.n_addr,
+                   settle_cycles=built.settle_cycles, ii=built.ii, sampling_addr=array.sampling_addr,
+                   n_sampling=array.n_sampling, averager=built.averager, averaging_addr=array.averaging_addr,
+                   n_results=array.n_results, terminal_ii=built.terminal_ii)
+
     @property
     def timing(self):
         """The static schedule's numbers (:class:`~.timing.ArrayTiming`)."""
@@ -137,10 +149,7 @@ def build_array(cfg, latencies=None):
     regmap = RegisterMap(cfg, model.nx, model.nu, model.params.size)
     axi_top = f"mppi_axi_{cfg.tag}"
     lib.emit_top(AxiTop(lib.instance(top, None), regmap, built.array.n_addr), axi_top)
-    return ArrayDesign(cfg, top, lib, built.array, built.rollout_latency, built.terminal_latency, built.loop_cycles,
-                       built.rollouts_per_pipeline, built.array.n_addr, built.settle_cycles, axi_top, regmap, built.ii,
-                       built.array.sampling_addr, built.array.n_sampling, built.averager, built.array.averaging_addr,
-                       built.array.n_results, built.terminal_ii)
+    return ArrayDesign.of(built, cfg=cfg, top=top, library=lib, axi_top=axi_top, regmap=regmap)
 
 
 def write_array(cfg, out_dir, latencies=None):
