@@ -40,7 +40,7 @@ async def run_batch(host, msg):
     cycles = int(get_sim_time("ns") - start) // CLOCK_NS
     status = await host.read("STATUS")
     await host.write("STATUS", 0b10)
-    return {"index": list(got), "cost": list(got.values()), "cycles": cycles, "error": (status >> 4) & 0xF,
+    return {"index": list(got), "cost": list(got.values()), "cycles": cycles, "error": (status >> 4) & 0x1F,
             "busy": status & 1}
 
 

@@ -25,7 +25,7 @@ from hw.config import ArrayConfig
 from hw.engine_protocol import EngineBase
 from hw.mppi.average import MppiResult
 from hw.mppi.weights import check_weighting
-from hw.rollout import build_array
+from hw.rollout import build_array, error_names
 from hw.rollout.loader import input_beats
 
 from .native_bridge import NativeBridge
@@ -243,7 +243,8 @@ class RTLEngine(EngineBase):
         """The n words (float32 view) of a bridge reply, placed by index, after checking its error flags
         and that each index 0 .. n-1 came exactly once."""
         if "error_message" in reply or reply["error"]:
-            raise RuntimeError(f"{self.design.top}: {reply.get('error_message', '')} error flags {reply['error']:#x}")
+            raise RuntimeError(f"{self.design.top}: {reply.get('error_message', '')} error flags {reply['error']:#x} "
+                               f"({self.error_text(reply['error'])})")
         index = np.asarray(reply["index"], dtype=np.int64)
         if len(index) != n or not np.array_equal(np.sort(index), np.arange(n)):
             raise RuntimeError(f"{self.design.top} returned indices {sorted(index.tolist())[:10]}... "
@@ -252,6 +253,16 @@ class RTLEngine(EngineBase):
         j[index] = np.asarray(reply["cost"], dtype=np.uint32)
         self.last_cycles = reply["cycles"]
         return j.view(np.float32)
+
+    def error_text(self, flags):
+        """The names of the error bits in a bridge reply's ``error``: the array's ``error`` port on the
+        native bus (:data:`hw.rollout.array.ERROR_NAMES`), STATUS bits 4 and up through the AXI top."""
+        if flags < 0:
+            return "protocol failure"
+        if self.bus == "axi":
+            fields = [f for f in self.design.regmap["STATUS"].fields if f.name.startswith("ERR_")]
+            return ", ".join(f.name for f in fields if flags >> (f.lsb - 4) & 1) or "none"
+        return error_names(flags)
 
     def start_pulse(self):
         """Pulse ``start`` alone; returns the error flags and busy after it (protocol tests, native bus)."""

@@ -331,6 +331,57 @@ def test_extra_inputs_dropped(bench):
     bench.run(script)
 
 
+def test_beat_with_the_n_write_dropped_and_flagged(bench):
+    """A beat in the cycle N is written (which rewinds the input count) is dropped and flagged
+    (ERR_OVERFLOW), not written where nothing counts it; the batch loaded after it is golden."""
+    x0, p = problem(MODEL, 12)
+    u = inputs(MODEL, CFG, 2, 12)
+
+    async def script(host):
+        await host.announce(len(u))                       # room for beats: the rewind is what drops it
+        await host.cycle(we=1, addr=host.n_addr, data=len(u), beat=rollout_beats(u[0], CFG)[0])
+        assert host.get("error") == ERR_OVERFLOW
+        await host.registers(x0, p)
+        for row in u:
+            await host.send(row)
+        mark = len(host.transfers)
+        await host.cycle(start=1)
+        await host.wait_done()
+        check(host.costs(mark, len(u)), MODEL, x0, u, p)
+        assert host.get("error") == ERR_OVERFLOW              # sticky until N is written again
+    bench.run(script)
+
+
+def test_cost_dropped_at_a_full_fifo_is_flagged(monkeypatch):
+    """Costs cannot be lost in silence: with a pipeline FIFO of one entry (the array builds R + 1) and
+    the host not taking costs, the costs that find it full set ERR_LOST (and the batch, short of
+    its costs, stays busy: the engines raise on the flag, naming it)."""
+    import hw.rollout.assemble as assemble_module
+    from hw.rollout import ERR_LOST, error_names
+    from hw.rollout.pipeline import Pipeline
+
+    class OneEntryFifo(Pipeline):
+        def __init__(self, *args, **kwargs):
+            super().__init__(*args, **kwargs)
+            self._fifo_depth = 1
+    monkeypatch.setattr(assemble_module, "Pipeline", OneEntryFifo)
+    small = Bench(MODEL, CFG)
+    x0, p = problem(MODEL, 13)
+    u = inputs(MODEL, CFG, NMAX, 13)
+    seen = {}
+
+    async def script(host):
+        await host.load(x0, u, p)
+        await host.cycle(start=1)
+        assert host.get("busy")
+        for _ in range(300):
+            await host.cycle()
+        seen["error"], seen["busy"] = host.get("error"), host.get("busy")
+    small.run(script, ready_probability=1e-9)
+    assert seen["error"] == ERR_LOST and seen["busy"], error_names(seen["error"])
+    assert error_names(ERR_LOST | ERR_OVERFLOW) == "ERR_OVERFLOW, ERR_LOST"
+
+
 def test_input_beats_layout():
     """Beat i * S + s, word k * nu + c is u[i, k * S + s, c] (built here by loops); with S = 1 or
     K = 1 the beats, concatenated, are u's words in order; a horizon S does not divide is named."""

@@ -27,20 +27,21 @@ from pathlib import Path
 from hw.kernel import MODELS
 from hw.kernel.sampling import sampling_register_names
 
-__all__ = ["Field", "Register", "RegisterMap", "MAGIC", "VERSION", "ADDR_BITS",
+__all__ = ["Field", "Register", "RegisterMap", "MAGIC", "VERSION", "AXIL_ADDR_BITS",
            "CTRL_START", "CTRL_SOFT_RESET", "CTRL_IRQ_EN",
            "STATUS_BUSY", "STATUS_DONE", "STATUS_ERR_START", "STATUS_ERR_OVERFLOW", "STATUS_ERR_BUSY",
-           "STATUS_ERR_TLAST"]
+           "STATUS_ERR_TLAST", "STATUS_ERR_LOST"]
 
 MAGIC = 0x4D505049          # ASCII "MPPI"
 VERSION = 0x0001_0000        # major.minor in the upper / lower 16 bits
-ADDR_BITS = 12               # a 4 KiB window
+AXIL_ADDR_BITS = 12          # s_axil byte addresses: a 4 KiB window
 X0_BASE, PARAMS_BASE, SAMPLING_BASE = 0x100, 0x200, 0x300
 AVERAGING_BASE = 0x340       # AVG_ENABLE, AVG_MODE, AVG_TEMPERATURE (on-chip averaging)
 
 CTRL_START, CTRL_SOFT_RESET, CTRL_IRQ_EN = 1 << 0, 1 << 1, 1 << 2
 STATUS_BUSY, STATUS_DONE = 1 << 0, 1 << 1
 STATUS_ERR_START, STATUS_ERR_OVERFLOW, STATUS_ERR_BUSY, STATUS_ERR_TLAST = 1 << 4, 1 << 5, 1 << 6, 1 << 7
+STATUS_ERR_LOST = 1 << 8
 
 
 @dataclass(frozen=True)
@@ -86,7 +87,7 @@ class RegisterMap:
         if 4 * nx > PARAMS_BASE - X0_BASE:
             raise ValueError(f"x0 of {nx} words does not fit the {(PARAMS_BASE - X0_BASE) // 4}-word x0 window")
         self.onchip = cfg.sampling == "onchip"
-        params_end = SAMPLING_BASE if self.onchip else 1 << ADDR_BITS
+        params_end = SAMPLING_BASE if self.onchip else 1 << AXIL_ADDR_BITS
         if PARAMS_BASE + 4 * n_params > params_end:
             raise ValueError(f"params of {n_params} words do not fit the "
                              f"{(params_end - PARAMS_BASE) // 4}-word params window")
@@ -124,7 +125,9 @@ class RegisterMap:
                 Field("ERR_BUSY", 6, 1, "ro", "array: a write or input while busy (cleared by writing N; stays 0: "
                                               "the bus refuses those)"),
                 Field("ERR_TLAST", 7, 1, "w1c", "sticky: s_axis_u TLAST not on exactly the batch's last beat "
-                                                "(also cleared by writing N)"))),
+                                                "(also cleared by writing N)"),
+                Field("ERR_LOST", 8, 1, "ro", "array: a cost dropped at a full FIFO inside a pipeline (cleared by "
+                                              "writing N; the FIFOs hold a whole batch, so it stays 0)"))),
             Register("N", 0x048, "rw", f"batch size 1..{cfg.max_rollouts}; writing it announces a batch "
                      "(clears DONE and errors, rewinds the input count); other values answer SLVERR",
                      busy_locked=True),
@@ -185,7 +188,7 @@ class RegisterMap:
         return self.cfg.stage_size * (self.rollouts_per_batch or n)
 
     def to_dict(self):
-        return {"shape": self.cfg.tag, "addr_bits": ADDR_BITS, "data_bits": 32,
+        return {"shape": self.cfg.tag, "addr_bits": AXIL_ADDR_BITS, "data_bits": 32,
                 "registers": [{**asdict(r), "fields": [asdict(f) for f in r.fields]} for r in self.registers]}
 
     def to_json(self):

@@ -30,8 +30,8 @@ from amaranth.lib import data, wiring
 from amaranth.lib.wiring import In, Out
 
 from .axil import DECERR, OKAY, SLVERR, AxiLiteSlave, axil_members
-from .regmap import (ADDR_BITS, CTRL_IRQ_EN, CTRL_SOFT_RESET, CTRL_START, STATUS_BUSY, STATUS_DONE,
-                     STATUS_ERR_START, STATUS_ERR_TLAST)
+from .regmap import (AXIL_ADDR_BITS, CTRL_IRQ_EN, CTRL_SOFT_RESET, CTRL_START, STATUS_BUSY, STATUS_DONE,
+                     STATUS_ERR_LOST, STATUS_ERR_START, STATUS_ERR_TLAST)
 
 __all__ = ["AxiTop", "COST_BEAT_BITS"]
 
@@ -56,7 +56,7 @@ class AxiTop(wiring.Component):
         if n_addr != regmap.nx + regmap.n_params:
             raise ValueError(f"array N address {n_addr} is not nx + n_params = {regmap.nx + regmap.n_params}")
         members = {"aclk": In(1), "aresetn": In(1)}
-        members.update({f"s_axil_{name}": member for name, member in axil_members(ADDR_BITS).items()})
+        members.update({f"s_axil_{name}": member for name, member in axil_members(AXIL_ADDR_BITS).items()})
         members.update({"s_axis_u_tdata": In(u_bits), "s_axis_u_tvalid": In(1), "s_axis_u_tready": Out(1),
                         "s_axis_u_tlast": In(1),
                         "m_axis_cost_tdata": Out(COST_BEAT_BITS), "m_axis_cost_tvalid": Out(1),
@@ -75,8 +75,8 @@ class AxiTop(wiring.Component):
         m.d.comb += [sync.clk.eq(self.aclk), sync.rst.eq(~self.aresetn),
                      core.clk.eq(self.aclk), core.rst.eq(~self.aresetn | soft_reset)]
         m.submodules.array = DomainRenamer("core")(arr)
-        m.submodules.axil = bus = AxiLiteSlave(ADDR_BITS)
-        for name, member in axil_members(ADDR_BITS).items():           # s_axil_<name> <-> the slave's <name>
+        m.submodules.axil = bus = AxiLiteSlave(AXIL_ADDR_BITS)
+        for name, member in axil_members(AXIL_ADDR_BITS).items():           # s_axil_<name> <-> the slave's <name>
             port, inner = getattr(self, f"s_axil_{name}"), getattr(bus, name)
             m.d.comb += inner.eq(port) if member.flow == In else port.eq(inner)
 
@@ -160,8 +160,8 @@ class AxiTop(wiring.Component):
 
         # Reads.
         at = lambda mask, value: value << (mask.bit_length() - 1)           # a field at its mask's lsb
-        status = (at(STATUS_BUSY, busy) | at(STATUS_DONE, done) | at(STATUS_ERR_START, arr.error)
-                  | at(STATUS_ERR_TLAST, err_tlast))
+        status = (at(STATUS_BUSY, busy) | at(STATUS_DONE, done) | at(STATUS_ERR_START, arr.error[:3])
+                  | at(STATUS_ERR_TLAST, err_tlast) | at(STATUS_ERR_LOST, arr.error[3]))
         values = {"CTRL": irq_en << 2, "STATUS": status, "N": n, "U_COUNT": u_count, "COST_COUNT": cost_count}
         values.update({f"X0_{k}": x0[k] for k in range(nx)})
         values.update({f"PARAMS_{k}": p[k] for k in range(n_p)})

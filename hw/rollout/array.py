@@ -18,7 +18,10 @@ Host protocol (all on the rising clock edge, ``sync`` domain):
    needs N announced and loaded again). Every cycle ``start`` is high and not accepted (while busy,
    before the inputs, without N, held high after the accepted cycle) sets error bit 0
    (``ERR_START``). Register writes or inputs while busy are ignored and set error bit 2
-   (``ERR_BUSY``). Error bits are sticky until N is written.
+   (``ERR_BUSY``). A beat in the cycle N is written is dropped (``ERR_OVERFLOW``). A cost or slot
+   dropped at a full FIFO inside a pipeline sets error bit 3 (``ERR_LOST``): the FIFOs hold a
+   whole batch, so it never happens in a design built here, and nothing is lost unseen if it does.
+   Error bits are sticky until N is written; :data:`ERROR_NAMES` names them.
 
 On-chip sampling (``cfg.sampling == "onchip"``): after N come the sampling registers (seed, batch,
 sigma, u_min, u_max: :attr:`RolloutArray.sampling_addr` onwards, see :mod:`.regfile`), and the batch's
@@ -68,14 +71,21 @@ from amaranth.lib.wiring import In, Out
 from .arbiter import INDEX_BITS, CostArbiter, check_index_bits, output_layout
 from .interfaces import index_bits
 from .loader import InputLoader, beat_layout
-from .regfile import ADDR_BITS, RegisterFile, check_address_bits
+from .regfile import CFG_ADDR_BITS, RegisterFile, check_address_bits
 from .scheduler import Scheduler
 
 __all__ = ["RolloutArray", "output_layout", "check_widths", "AVERAGING_REGISTERS", "RESULT_SCALARS",
-           "averaging_words", "result_words", "ERR_START", "ERR_OVERFLOW", "ERR_BUSY",
-           "INDEX_BITS", "ADDR_BITS"]
+           "averaging_words", "result_words", "ERR_START", "ERR_OVERFLOW", "ERR_BUSY", "ERR_LOST", "ERROR_NAMES", "error_names",
+           "INDEX_BITS", "CFG_ADDR_BITS"]
 
-ERR_START, ERR_OVERFLOW, ERR_BUSY = 1, 2, 4
+ERR_START, ERR_OVERFLOW, ERR_BUSY, ERR_LOST = 1, 2, 4, 8
+#: The error bits of the ``error`` port, by mask (the same bits in every host's report).
+ERROR_NAMES = {ERR_START: "ERR_START", ERR_OVERFLOW: "ERR_OVERFLOW", ERR_BUSY: "ERR_BUSY", ERR_LOST: "ERR_LOST"}
+
+
+def error_names(flags):
+    """The names of the bits set in ``flags`` (the ``error`` port's value), e.g. ``"ERR_LOST"``."""
+    return ", ".join(name for mask, name in ERROR_NAMES.items() if flags & mask) or "none"
 
 
 def sampling_words(cfg, nu):
@@ -152,10 +162,10 @@ class RolloutArray(wiring.Component):
         self.n_results = result_words(cfg, nu) if averager is not None else 0
         self.idx_bits = index_bits(rollouts_per_pipeline)
         super().__init__({
-            "cfg_we": In(1), "cfg_addr": In(ADDR_BITS), "cfg_data": In(32), "start": In(1),
+            "cfg_we": In(1), "cfg_addr": In(CFG_ADDR_BITS), "cfg_data": In(32), "start": In(1),
             "i_u": In(stream.Signature(beat_layout(nu, cfg.stages))),
             "o_cost": Out(stream.Signature(output_layout())),
-            "busy": Out(1), "done": Out(1), "error": Out(3),
+            "busy": Out(1), "done": Out(1), "error": Out(len(ERROR_NAMES)),
         })
 
     def elaborate(self, platform):
@@ -173,7 +183,7 @@ class RolloutArray(wiring.Component):
             m.submodules[f"pipeline{q}"] = pipe
 
         # Batch state: busy from an accepted start to the last cost, done after it, sticky errors.
-        busy, done, error = Signal(), Signal(), Signal(3)
+        busy, done, error = Signal(), Signal(), Signal(len(ERROR_NAMES))
         go, refused_start = Signal(), Signal()
         m.d.comb += [self.busy.eq(busy), self.done.eq(done), self.error.eq(error)]
         m.d.comb += go.eq(self.start & ~busy & (regs.n != 0) & loader.loaded_all & ~regs.announce)
@@ -185,7 +195,8 @@ class RolloutArray(wiring.Component):
             m.d.sync += [busy.eq(0), done.eq(1)]
         with m.If(regs.announce):
             m.d.sync += done.eq(0)
-        events = Cat(refused_start, loader.overflow, regs.refused | loader.refused)   # ERR_START, _OVERFLOW, _BUSY
+        lost = Cat(pipe.lost for pipe in self._pipes).any()
+        events = Cat(refused_start, loader.overflow, regs.refused | loader.refused, lost)   # ERR_START .. ERR_LOST
         m.d.sync += error.eq(Mux(regs.announce, 0, error) | events)
 
         # Host ports to the parts.

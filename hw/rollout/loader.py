@@ -69,7 +69,8 @@ class InputLoader(wiring.Component):
     bank : Out(:class:`~.interfaces.BankWrite`), the beat taken this cycle (``we``), for the banks of
         pipeline ``target`` (one shared port rather than P copies): K x nu words.
     target : Out(range(P)), the pipeline of the beat.
-    loaded_all : Out(1), loaded == n (on-chip sampling: loaded == 1).   overflow, refused : Out(1), a beat was dropped this cycle.
+    loaded_all : Out(1), loaded == n (on-chip sampling: loaded == 1).   overflow, refused : Out(1), a beat was dropped this cycle
+        (overflow: no room, or it came with ``rewind`` / ``consume``; refused: while ``lock``).
     """
 
     def __init__(self, nu, horizon, stage_size, pipelines, rollouts_per_pipeline, max_rollouts, rollouts_per_batch=None):
@@ -104,9 +105,10 @@ class InputLoader(wiring.Component):
             s = Signal(range(S))                                # the iteration written this cycle
             last = s == S - 1
         accept = Signal()
-        m.d.comb += [self.i_u.ready.eq(1), accept.eq(self.i_u.valid & room),
+        restart = self.rewind | self.consume           # the counters restart: no beat is written
+        m.d.comb += [self.i_u.ready.eq(1), accept.eq(self.i_u.valid & room & ~restart),
                      self.loaded_all.eq(loaded == expected),
-                     self.overflow.eq(self.i_u.valid & ~room & ~self.lock),
+                     self.overflow.eq(self.i_u.valid & (~room | restart) & ~self.lock),
                      self.refused.eq(self.i_u.valid & self.lock)]
         local = Signal(len(self.bank.addr) - len(s), name="local_index")    # load_j as the address wants it
         m.d.comb += local.eq(load_j)

@@ -42,6 +42,8 @@ class Pipeline(wiring.Component):
     sched : In(:class:`~.interfaces.Schedule`).
     u : In(:class:`~.interfaces.BankWrite`), one iteration of every stage (K * nu float32) per cycle.
     o_cost : Out(stream.Signature(cost_layout(idx_bits))), local rollout index and J.
+    lost : Out(1), a cost (or, in a slower terminal, a slot) was dropped at a full FIFO this cycle:
+        never with the FIFO sizes built here, flagged all the same (the array's ``ERR_LOST``).
     sampling : In(:class:`~.interfaces.Sampling`); q : In(16), this pipeline's index (on-chip sampling only).
     """
 
@@ -54,7 +56,7 @@ class Pipeline(wiring.Component):
         members = {
             "params": In(Params(nx, n_params)), "feed": In(Feed(idx_bits)), "sched": In(Schedule(stage_size)),
             "u": In(BankWrite(idx_bits, stage_size, nu * len(stages))),
-            "o_cost": Out(stream.Signature(cost_layout(idx_bits))),
+            "o_cost": Out(stream.Signature(cost_layout(idx_bits))), "lost": Out(1),
         }
         if onchip:
             members.update({"sampling": In(Sampling(nu)), "q": In(16)})
@@ -85,6 +87,7 @@ class Pipeline(wiring.Component):
                          stage.u.data.eq(self.u.data.as_value()[k * word:(k + 1) * word])]
         width = len(self.o_cost.payload.as_value())
         m.submodules.fifo = fifo = SyncFIFOBuffered(width=width, depth=self._fifo_depth + 1)
-        m.d.comb += [fifo.w_data.eq(term.o_cost.payload), fifo.w_en.eq(term.o_cost.valid)]
+        m.d.comb += [fifo.w_data.eq(term.o_cost.payload), fifo.w_en.eq(term.o_cost.valid),
+                     self.lost.eq((term.o_cost.valid & ~fifo.w_rdy) | term.lost)]
         wiring.connect(m, fifo.r_stream, wiring.flipped(self.o_cost))
         return m

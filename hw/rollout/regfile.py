@@ -31,19 +31,20 @@ from amaranth.lib.wiring import In, Out
 
 from .interfaces import Params
 
-__all__ = ["RegisterFile", "ADDR_BITS", "check_address_bits"]
+__all__ = ["RegisterFile", "CFG_ADDR_BITS", "check_address_bits"]
 
-ADDR_BITS = 8
+#: Width of the native cfg_addr port (word addresses of the register file; AXI has its own, hw.bus.regmap).
+CFG_ADDR_BITS = 8
 
 
 def check_address_bits(nx, n_params, n_sampling=0, n_averaging=0):
     """Raise ``ValueError`` if the nx + n_params + 1 (+ n_sampling + n_averaging) registers do not fit ``cfg_addr``."""
     registers = nx + n_params + 1 + n_sampling + n_averaging
-    if registers > 2 ** ADDR_BITS:
+    if registers > 2 ** CFG_ADDR_BITS:
         extra = f", sampling: {n_sampling}" if n_sampling else ""
         extra += f", averaging: {n_averaging}" if n_averaging else ""
         raise ValueError(f"{registers} registers (x0: {nx}, p: {n_params}, N: 1{extra}) do not fit the "
-                         f"{ADDR_BITS}-bit cfg_addr, which addresses {2 ** ADDR_BITS}")
+                         f"{CFG_ADDR_BITS}-bit cfg_addr, which addresses {2 ** CFG_ADDR_BITS}")
 
 
 class RegisterFile(wiring.Component):
@@ -81,7 +82,7 @@ class RegisterFile(wiring.Component):
         self.n_sampling = n_sampling
         self.n_averaging = n_averaging
         members = {
-            "cfg_we": In(1), "cfg_addr": In(ADDR_BITS), "cfg_data": In(32), "lock": In(1),
+            "cfg_we": In(1), "cfg_addr": In(CFG_ADDR_BITS), "cfg_data": In(32), "lock": In(1),
             "params": Out(Params(nx, n_params)), "n": Out(range(max_rollouts + 1)),
             "announce": Out(1), "refused": Out(1), "settled": Out(1),
         }

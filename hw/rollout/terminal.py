@@ -41,6 +41,8 @@ class TerminalStage(wiring.Component):
     ----------
     up : In(:class:`~.interfaces.Slot`).   take_up : In(1).   p : In(ArrayLayout(32, n_params)).
     o_cost : Out(:class:`~.interfaces.Cost`), local rollout index and J; no back-pressure.
+    lost : Out(1), a slot arrived at a full FIFO and was dropped this cycle (never, when the FIFO is
+        sized as :func:`hw.rollout.assemble.assemble_array` sizes it; the array flags it, ``ERR_LOST``).
     """
 
     def __init__(self, datapath, latency, nx, n_params, idx_bits, ii=1, up_ii=None, depth=1):
@@ -53,7 +55,7 @@ class TerminalStage(wiring.Component):
         self.depth = depth
         self.idx_bits = idx_bits
         super().__init__({"up": In(Slot(nx, idx_bits)), "take_up": In(1), "p": In(data.ArrayLayout(32, n_params)),
-                          "o_cost": Out(Cost(idx_bits))})
+                          "o_cost": Out(Cost(idx_bits)), "lost": Out(1)})
 
     def elaborate(self, platform):
         m = Module()
@@ -82,7 +84,7 @@ class TerminalStage(wiring.Component):
         if self.ii > self.up_ii:                  # a slower datapath: the slots queue
             m.submodules.queue = queue = SyncFIFO(width=len(slot), depth=self.depth)
             m.d.comb += [queue.w_data.eq(slot), queue.w_en.eq(valid),
-                         queue.r_en.eq(phase == self.ii - 1)]
+                         queue.r_en.eq(phase == self.ii - 1), self.lost.eq(valid & ~queue.w_rdy)]
             slot, valid = queue.r_data, queue.r_rdy & (phase == self.ii - 1)
         m.d.sync += [Cat(x_r, c_r, idx_r).eq(slot), valid_r.eq(valid)]
         p_r = Signal.like(self.p, name="p_r", reset_less=True)       # the parameters, copied here
