@@ -33,6 +33,7 @@ from hw.fp import is_nan_bits, make_core, resolve_latency
 from hw.fp.float32 import CANONICAL_NAN, unpack
 
 from .graph import CORE_OPS, FLOAT_OPS, INT_LATENCY
+from .logic import NAN_RESULT, OPERATIONS, logic_value
 
 __all__ = ["Datapath", "schedule", "may_carry_noncanonical_nan", "rom_read"]
 
@@ -49,11 +50,11 @@ def may_carry_noncanonical_nan(graph):
     for node in graph.nodes:
         if node.is_bool or node.is_int or node.op in FLOAT_OPS:
             flags.append(False)
-        elif node.op in ("input", "neg", "as_float"):
+        elif node.op == "input" or NAN_RESULT.get(node.op) == "any":
             flags.append(True)
         elif node.op == "const":
             flags.append(bool(is_nan_bits(node.value)) and node.value != CANONICAL_NAN)
-        elif node.op == "where":
+        elif NAN_RESULT.get(node.op) == "choice":
             flags.append(flags[node.args[1]] or flags[node.args[2]])
         elif node.op == "rom":
             flags.append(any(bool(is_nan_bits(v)) and v != CANONICAL_NAN for v in node.value))
@@ -291,34 +292,13 @@ class Datapath(wiring.Component):
                 m.submodules[f"{node.op}_{node.index}"] = core
                 m.d.comb += [core.a.eq(args[0]), core.b.eq(args[1]), core.i_valid.eq(1)]
                 value[node.index] = core.z
-            elif node.op == "neg":
-                value[node.index] = Cat(args[0][:31], ~args[0][31])
-            elif node.op == "and":
-                value[node.index] = args[0] & args[1]
-            elif node.op == "or":
-                value[node.index] = args[0] | args[1]
-            elif node.op == "not":
-                value[node.index] = ~args[0]
-            elif node.op == "where":
-                value[node.index] = Mux(args[0], args[1], args[2])
-            elif node.op == "iadd":                # mod 2^32, registered (INT_LATENCY)
-                total = Signal(32, name=f"n{node.index}_iadd", reset_less=True)
-                m.d.sync += total.eq(args[0] + args[1])
-                value[node.index] = total
-            elif node.op == "xor":
-                value[node.index] = args[0] ^ args[1]
-            elif node.op == "iand":
-                value[node.index] = args[0] & args[1]
-            elif node.op == "ior":
-                value[node.index] = args[0] | args[1]
-            elif node.op == "shl":
-                value[node.index] = Cat(Const(0, node.value), args[0][:32 - node.value])
-            elif node.op == "shr":
-                value[node.index] = Cat(args[0][node.value:], Const(0, node.value))
-            elif node.op == "rotl":
-                value[node.index] = args[0].rotate_left(node.value)
-            elif node.op in ("as_float", "as_uint"):
-                value[node.index] = args[0]
+            elif node.op in OPERATIONS:            # hw.dataflow.logic; iadd ends in a register (INT_LATENCY)
+                result = logic_value(node, args)
+                if INT_LATENCY.get(node.op):
+                    result_r = Signal(32, name=f"n{node.index}_{node.op}", reset_less=True)
+                    m.d.sync += result_r.eq(result)
+                    result = result_r
+                value[node.index] = result
             elif node.op == "rom":                 # synchronous read port (INT_LATENCY)
                 value[node.index] = rom_read(m, node, args[0], memories=memories)
             else:

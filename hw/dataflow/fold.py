@@ -66,6 +66,7 @@ from hw.fp.float32 import CANONICAL_NAN, unpack
 
 from .compile import datapath_members, drive_outputs, drive_valid, nan_guarded_outputs, rom_read
 from .graph import CORE_OPS, INT_LATENCY
+from .logic import logic_value
 from .modulo import UNIT_KINDS, modulo_schedule
 
 __all__ = ["FoldedDatapath", "MUX_LANES"]
@@ -360,7 +361,7 @@ class FoldedDatapath(wiring.Component):
                 else:
                     live[i] = Signal(1 if node.is_bool else 32, name=f"n{i}_{node.op}", reset_less=True)
                     domain = m.d.sync if at is not None and INT_LATENCY.get(node.op) else m.d.comb
-                    domain += live[i].eq(self._logic(node, args))
+                    domain += live[i].eq(logic_value(node, args))
             store(i)
         for (kind, u, k), (srcs, rows) in self._ports.items():   # operand multiplexers
             operand = units[kind, u][k]
@@ -372,19 +373,6 @@ class FoldedDatapath(wiring.Component):
         drive_outputs(m, self, lambda i, cycle: read(i, cycle, "out"), lambda out, group, k: Mux(unpack(out).is_nan, CANONICAL_NAN, out))
         drive_valid(m, self)
         return m
-
-    @staticmethod
-    def _logic(node, args):
-        """The value of a logic or integer node from its operands (as the spatial compiler computes it)."""
-        n = node.value
-        ops = {"neg": lambda: Cat(args[0][:31], ~args[0][31]), "and": lambda: args[0] & args[1],
-               "or": lambda: args[0] | args[1], "not": lambda: ~args[0],
-               "where": lambda: Mux(args[0], args[1], args[2]),
-               "iadd": lambda: (args[0] + args[1])[:32], "xor": lambda: args[0] ^ args[1],
-               "iand": lambda: args[0] & args[1], "ior": lambda: args[0] | args[1],
-               "shl": lambda: Cat(Const(0, n), args[0][:32 - n]), "shr": lambda: Cat(args[0][n:], Const(0, n)),
-               "rotl": lambda: args[0].rotate_left(n), "as_float": lambda: args[0], "as_uint": lambda: args[0]}
-        return ops[node.op]()
 
     def _phase_rows(self, kind, u, predicate):
         """Per phase, ``predicate(op)`` of the op unit ``(kind, u)`` issues then (``None`` when idle)."""
