@@ -720,3 +720,25 @@ def test_array_timing_is_the_built_arrays(fold, sampling, averaging):
     assert array_timing(cfg) == built.timing
     if sampling == "onchip":            # the sampler is part of the rollout datapath's schedule
         assert built.timing.rollout_latency != array_timing(replace(cfg, sampling="host", averaging="host")).rollout_latency
+
+
+@pytest.mark.filterwarnings("ignore::amaranth.hdl.UnusedElaboratable")   # the refused stages' datapaths
+def test_a_stage_refuses_a_datapath_of_another_phase():
+    """The phase a datapath takes input sets on is part of its signature, black boxes included: a stage
+    or terminal that counts another phase is refused when built, not found out in simulation."""
+    from hw.dataflow import Datapath
+    from hw.emit import ModuleLibrary
+    from hw.rollout.stage import RolloutStage
+    rollout, terminal = trace_stages(MODEL)
+    folded = FoldedDatapath(rollout, budget_at(Fold(1, 1, 1).budget, rollout, 24), ii=24)
+    box = ModuleLibrary().instance("di_rollout_fold", lambda: folded)
+    assert folded.signature.ii == box.signature.ii == 24
+    for dp in (folded, box):
+        with pytest.raises(ValueError, match="rollout stage counts its phase modulo 12, but its datapath takes "
+                                             "input sets every 24 cycles"):
+            RolloutStage(dp, folded.latency, MODEL.nx, MODEL.nu, MODEL.params.size, 2, 2, ii=12)
+    spatial = Datapath(terminal)
+    assert spatial.signature.ii == 1
+    with pytest.raises(ValueError, match="terminal stage counts its phase modulo 2, but its datapath takes input "
+                                         "sets every 1 cycles"):
+        TerminalStage(spatial, spatial.latency, MODEL.nx, MODEL.params.size, 2, ii=2)

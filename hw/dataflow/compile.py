@@ -35,7 +35,7 @@ from hw.fp.float32 import CANONICAL_NAN, unpack
 from .graph import CORE_OPS, FLOAT_OPS, INT_LATENCY
 from .logic import NAN_RESULT, OPERATIONS, logic_value
 
-__all__ = ["Datapath", "schedule", "may_carry_noncanonical_nan", "rom_read"]
+__all__ = ["Datapath", "DatapathSignature", "schedule", "may_carry_noncanonical_nan", "rom_read"]
 
 
 def may_carry_noncanonical_nan(graph):
@@ -141,6 +141,18 @@ def nan_guarded_outputs(graph):
                  if noncanonical[i] and graph.nodes[i].op != "const")
 
 
+class DatapathSignature(wiring.Signature):
+    """A compiled datapath's ports (:func:`datapath_members`) and the phase its inputs must keep:
+    ``ii``, 1 for a spatial datapath (an input set any cycle), or a folded one's initiation interval
+    (its one-hot phase ring starts at phase 0 at reset and takes an input set only on phase 0, a
+    multiple of ``ii`` cycles after reset). A black box of the module has the same signature, so
+    the stage that drives it checks its own phase count against it (:func:`hw.rollout.phase.check_phase`)."""
+
+    def __init__(self, members, ii=1):
+        super().__init__(members)
+        self.ii = ii
+
+
 def datapath_members(graph):
     """Ports of a compiled datapath (spatial or folded): one ``ArrayLayout(32, n)`` per input and
     output group, named after it, plus ``i_valid`` / ``o_valid``.
@@ -221,7 +233,7 @@ class Datapath(wiring.Component):
         self._taps = self._plan_delays()
         self.nan_guarded_outputs = nan_guarded_outputs(graph)
         self.balance_bits = sum((depth) * (1 if graph.nodes[p].is_bool else 32) for p, depth in self._taps.items())
-        super().__init__(datapath_members(graph))
+        super().__init__(DatapathSignature(datapath_members(graph)))
 
     def _needed(self):
         """(producer, cycle) pairs: every operand read and every output, at the cycle it is read."""

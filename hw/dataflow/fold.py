@@ -64,7 +64,7 @@ from amaranth.lib import wiring
 from hw.fp import make_core, resolve_latency
 from hw.fp.float32 import CANONICAL_NAN, unpack
 
-from .compile import datapath_members, drive_outputs, drive_valid, nan_guarded_outputs, rom_read
+from .compile import DatapathSignature, datapath_members, drive_outputs, drive_valid, nan_guarded_outputs, rom_read
 from .graph import CORE_OPS, INT_LATENCY
 from .logic import logic_value
 from .modulo import UNIT_KINDS, modulo_schedule
@@ -132,7 +132,7 @@ class FoldedDatapath(wiring.Component):
                             + s.ii * self.units_used["addsub"]                     # the sub flag
                             + self.units_used["cmp"] * (cmp_ops if cmp_ops > 1 else 0))
         self.nan_guarded_outputs = nan_guarded_outputs(graph)
-        super().__init__(datapath_members(graph))
+        super().__init__(DatapathSignature(datapath_members(graph), self.ii))
 
     # -- planning (pure Python) ------------------------------------------------------------------
 

@@ -8,7 +8,17 @@ with the datapaths on every cycle without a port into them (see :mod:`.timing`).
 
 from amaranth.hdl import Mux, Signal
 
-__all__ = ["phase_counter", "strided_delay", "delay"]
+__all__ = ["phase_counter", "strided_delay", "delay", "check_phase"]
+
+
+def check_phase(datapath, ii, what):
+    """``ValueError`` unless ``datapath`` (a compiled datapath or its black box) takes input sets at the
+    phase ``ii`` the caller counts: its :class:`hw.dataflow.compile.DatapathSignature` says which
+    (1 spatial, a folded datapath's II). A datapath with another signature is not checked."""
+    expected = getattr(getattr(datapath, "signature", None), "ii", None)
+    if expected is not None and expected != ii:
+        raise ValueError(f"{what} counts its phase modulo {ii}, but its datapath takes input sets every "
+                         f"{expected} cycles from reset")
 
 
 def phase_counter(m, ii, name="phase"):

@@ -39,7 +39,7 @@ from amaranth.lib.memory import Memory
 from amaranth.lib.wiring import In, Out
 
 from .interfaces import BankWrite, Sampling, Schedule, Slot, index_bits, slice_bits, step_bits
-from .phase import delay, phase_counter, strided_delay
+from .phase import check_phase, delay, phase_counter, strided_delay
 from .timing import loop_cycles
 
 __all__ = ["RolloutStage", "bank_lanes", "BLOCK_RAM_WIDTHS", "index_bits", "step_bits"]
@@ -90,6 +90,7 @@ class RolloutStage(wiring.Component):
     """
 
     def __init__(self, datapath, latency, nx, nu, n_params, stage_size, rollouts_per_pipeline, ii=1, pipelines=None):
+        check_phase(datapath, ii, "rollout stage")
         self._datapath = datapath
         self.latency = latency
         self.ii = ii

@@ -23,7 +23,7 @@ from amaranth.lib.fifo import SyncFIFO
 from amaranth.lib.wiring import In, Out
 
 from .interfaces import Cost, Slot
-from .phase import phase_counter, strided_delay
+from .phase import check_phase, phase_counter, strided_delay
 
 __all__ = ["TerminalStage"]
 
@@ -46,6 +46,7 @@ class TerminalStage(wiring.Component):
     """
 
     def __init__(self, datapath, latency, nx, n_params, idx_bits, ii=1, up_ii=None, depth=1):
+        check_phase(datapath, ii, "terminal stage")
         self._datapath = datapath
         self.latency = latency
         self.ii = ii
