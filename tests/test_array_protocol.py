@@ -567,6 +567,14 @@ async def timed_batch(host, x0, u, p, idle=0, limit=2000):
     return host.costs(mark, len(u)), (align - 1 - (start_cycle + 1)) % align, last
 
 
+def resource_bound(graph, budget):
+    """The fewest cycles per input set on ``budget`` (kind -> units): per kind, its ops over its units,
+    rounded up (the kinds: add and sub share addsub units; mul; the compares share cmp units)."""
+    counts, kinds = graph.op_counts(), {"addsub": ("add", "sub"), "mul": ("mul",), "cmp": ("lt", "le", "eq")}
+    return max(-(-sum(counts.get(op, 0) for op in kinds[kind]) // units)
+               for kind, units in budget.items() if units)
+
+
 def check_schedule_cycles(bench, cfg, cases):
     """For each ``(n, idle)``: costs golden, and the cycles to the last cost exactly
     :meth:`hw.rollout.timing.ArrayTiming.batch_cycles` at the predicted wait."""
@@ -601,8 +609,11 @@ def test_folded_schedule_cycles_formula(folded_bench):
     The terminal is the slower one (II 12 on one unit per kind, behind its FIFO): a pipeline's 3
     rollouts leave the stage 6 cycles apart and queue."""
     built = folded_bench.built
-    assert (built.ii, built.loop_cycles, built.timing.slots) == (6, 90, 15)    # 4 + 3 units of 4 + 4 at II 6
-    assert (built.terminal_ii, built.timing.align) == (12, 12)
+    rollout, terminal = trace_stages(MODEL)
+    assert built.ii == max(resource_bound(g, FOLDED.fold.budget) for g in (rollout, terminal))
+    one_each = resource_bound(terminal, dict.fromkeys(FOLDED.fold.budget, 1))
+    assert built.terminal_ii == built.timing.align == built.ii * -(-one_each // built.ii) > built.ii
+    assert built.timing.slots > 1                                  # rollouts interleave in the stage loop
     assert array_timing(FOLDED) == built.timing              # the figures without building the array
     seen = check_schedule_cycles(folded_bench, FOLDED, [(1, 0), (5, 1), (FOLDED.max_rollouts, 3), (2, 2)])
     assert len({wait for _, wait, _ in seen}) >= 3

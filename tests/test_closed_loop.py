@@ -12,6 +12,7 @@ from host.closed_loop import fly, open_engine
 from host.plant import hover_state
 from host.scenario import load_scenario, parse_overrides
 from hw.config import Fold
+from hw.kernel import trace_stages
 from hw.kernel.quadrotor import QuadrotorParams
 from sim.engines import RTLEngine
 
@@ -86,8 +87,10 @@ def test_folded_array_flies_identically(record_property):
     for name in ("golden", "verilator"):
         with (open_engine(name, cfg) if name == "golden" else RTLEngine(cfg, name)) as engine:
             flights[name] = fly(scenario, engine, progress=False)
-            if name == "verilator":
-                assert engine.design.ii == 21 and engine.design.top.endswith("_f4_4_1")
+            if name == "verilator":                  # II: the rollout step's ops per kind over its units
+                ops = trace_stages(cfg.build_model())[0].op_counts()
+                ii = max(-(-(ops["add"] + ops["sub"]) // 4), -(-ops["mul"] // 4), ops["le"])
+                assert engine.design.ii == ii and engine.design.top.endswith("_f4_4_1")
     golden, rtl = flights["golden"], flights["verilator"]
     assert golden.commands.shape == (steps, 4)
     assert golden.commands.tobytes() == rtl.commands.tobytes()
