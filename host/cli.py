@@ -11,16 +11,25 @@ import sys
 
 from host import commands
 
-__all__ = ["main", "build_parser"]
+__all__ = ["main", "build_parser", "subcommands"]
 
 
-def build_parser():
+def _parser_and_subcommands():
     parser = argparse.ArgumentParser(prog="mppi-accel", description="Hardware-accelerated MPPI: RTL generation, "
                                      "bit-exact simulation, closed-loop flight and synthesis estimates.")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for info in sorted(pkgutil.iter_modules(commands.__path__), key=lambda i: i.name):
         importlib.import_module(f"host.commands.{info.name}").register(sub)
-    return parser
+    return parser, sub
+
+
+def build_parser():
+    return _parser_and_subcommands()[0]
+
+
+def subcommands():
+    """The subcommand names, sorted."""
+    return sorted(_parser_and_subcommands()[1].choices)
 
 
 def main(argv=None):

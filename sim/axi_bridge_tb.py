@@ -18,6 +18,8 @@ from multiprocessing.connection import Client
 import cocotb
 from cocotb.utils import get_sim_time
 
+from hw.bus.regmap import STATUS_ERROR_SHIFT
+
 from .axi_host import AxiHost
 
 CLOCK_NS = 10
@@ -40,7 +42,7 @@ async def run_batch(host, msg):
     cycles = int(get_sim_time("ns") - start) // CLOCK_NS
     status = await host.read("STATUS")
     await host.write("STATUS", 0b10)
-    return {"index": list(got), "cost": list(got.values()), "cycles": cycles, "error": (status >> 4) & 0x1F,
+    return {"index": list(got), "cost": list(got.values()), "cycles": cycles, "error": status >> STATUS_ERROR_SHIFT,
             "busy": status & 1}
 
 

@@ -20,15 +20,15 @@ from cocotb.clock import Clock
 from cocotb.triggers import FallingEdge, First, RisingEdge, Timer
 from cocotb.utils import get_sim_time
 
+from sim.batch import register_writes
+
 #: Clock period (ns); cycle counts taken from simulation time divide by it.
 PERIOD_NS = 10
 
 
 async def run_batch(dut, edge, msg):
-    n_addr, n = msg["n_addr"], msg["n"]
-    writes = [(n_addr, n)] + list(enumerate(msg["x0"])) + [(len(msg["x0"]) + k, v) for k, v in enumerate(msg["p"])]
-    writes += [tuple(w) for w in msg.get("writes", [])]          # on-chip sampling: the sampling words
-    for addr, value in writes:
+    n = msg["n"]
+    for addr, value in register_writes(msg):
         dut.cfg_we.value = 1
         dut.cfg_addr.value = addr
         dut.cfg_data.value = value

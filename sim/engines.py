@@ -21,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
+from hw.bus.regmap import STATUS_ERROR_SHIFT
 from hw.config import ArrayConfig
 from hw.engine_protocol import EngineBase
 from hw.mppi.average import MppiResult
@@ -96,8 +97,7 @@ class RTLEngine(EngineBase):
         self.last_cycles = None            # cycles from start to done of the last batch
         if driver == "native":
             self.design, files = _array_verilog(cfg)
-            self._native = NativeBridge(files, self.design.top, self.design.regmap.beat_words,
-                                        hierarchical=cfg.pipelines * cfg.stages > 1)
+            self._native = NativeBridge(self.design, files)
             return
         self._native = None
         self.design, self._runner, self._build_dir = build_array_sim(cfg, simulator, bus)
@@ -256,12 +256,13 @@ class RTLEngine(EngineBase):
 
     def error_text(self, flags):
         """The names of the error bits in a bridge reply's ``error``: the array's ``error`` port on the
-        native bus (:data:`hw.rollout.array.ERROR_NAMES`), STATUS bits 4 and up through the AXI top."""
+        native bus (:data:`hw.rollout.array.ERROR_NAMES`), STATUS from its first error bit
+        (:data:`hw.bus.regmap.STATUS_ERROR_SHIFT`) up through the AXI top."""
         if flags < 0:
             return "protocol failure"
         if self.bus == "axi":
             fields = [f for f in self.design.regmap["STATUS"].fields if f.name.startswith("ERR_")]
-            return ", ".join(f.name for f in fields if flags >> (f.lsb - 4) & 1) or "none"
+            return ", ".join(f.name for f in fields if flags >> (f.lsb - STATUS_ERROR_SHIFT) & 1) or "none"
         return error_names(flags)
 
     def start_pulse(self):

@@ -13,11 +13,13 @@ cycles/s flat against 34,000 hierarchical, 43,000 at ``-O2`` and 20,000 under co
 (2, 6, 3) array takes 92 s to build against 37 s hierarchical.
 """
 
+import struct
 import subprocess
 from pathlib import Path
 
 import numpy as np
 
+from .batch import register_writes
 from .runner import BUILD_ROOT, build_executable
 
 __all__ = ["DRIVER_SOURCE", "NativeBridge", "build_native"]
@@ -30,18 +32,21 @@ _BATCH, _QUIT = 1, 0
 _INDEX_BITS = 16
 
 
-def build_native(files, top, hierarchical):
-    """Path of the driver executable for the array ``top`` (its Verilog ``files``), built if stale."""
-    return build_executable(files, top, DRIVER_SOURCE, BUILD_ROOT / "sim" / "native" / top, prefix=_PREFIX,
-                            hierarchical=hierarchical, what=f"the native driver of {top}")
+def build_native(design, files):
+    """Path of the driver executable for ``design`` (an :class:`hw.rollout.ArrayDesign`, its Verilog
+    ``files``), built if stale: hierarchical when a datapath has several instances (P x K > 1)."""
+    cfg = design.cfg
+    return build_executable(files, design.top, DRIVER_SOURCE, BUILD_ROOT / "sim" / "native" / design.top,
+                            prefix=_PREFIX, hierarchical=cfg.pipelines * cfg.stages > 1,
+                            what=f"the native driver of {design.top}")
 
 
 class NativeBridge:
-    """A running driver for one array top; :meth:`request` takes and returns the cocotb bridge's messages."""
+    """A running driver for one array; :meth:`request` takes and returns the cocotb bridge's messages."""
 
-    def __init__(self, files, top, beat_words, hierarchical):
-        self.top, self.beat_words = top, beat_words
-        self.binary = build_native(files, top, hierarchical)
+    def __init__(self, design, files):
+        self.top, self.beat_words = design.top, design.regmap.beat_words
+        self.binary = build_native(design, files)
         self._process = subprocess.Popen([str(self.binary)], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
                                          stderr=subprocess.PIPE)
 
@@ -56,25 +61,17 @@ class NativeBridge:
         if unsupported:
             raise ValueError(f"the native driver runs an always-ready host; {', '.join(unsupported)} need "
                              "RTLEngine(driver='cocotb')")
-        n_x = len(msg["x0"])
-        writes = ([(msg["n_addr"], msg["n"])] + [(k, v) for k, v in enumerate(msg["x0"])]
-                  + [(n_x + k, v) for k, v in enumerate(msg["p"])] + [tuple(w) for w in msg.get("writes", [])])
-        beats = np.array([[(beat >> (32 * j)) & 0xFFFFFFFF for j in range(self.beat_words)] for beat in msg["u"]],
-                         dtype="<u4").reshape(-1, self.beat_words)
-        header = np.array([_BATCH, len(writes)], dtype="<u4").tobytes()
-        body = (np.array(writes, dtype="<u4").reshape(-1, 2).tobytes()
-                + np.array([len(beats), self.beat_words], dtype="<u4").tobytes() + beats.tobytes()
-                + np.uint64(msg["cycle_limit"]).astype("<u8").tobytes())
+        writes = register_writes(msg)
+        beats = b"".join(beat.to_bytes(4 * self.beat_words, "little") for beat in msg["u"])
+        request = (struct.pack("<II", _BATCH, len(writes)) + struct.pack(f"<{2 * len(writes)}I", *sum(writes, ()))
+                   + struct.pack("<II", len(msg["u"]), self.beat_words) + beats
+                   + struct.pack("<Q", msg["cycle_limit"]))
         try:
-            self._process.stdin.write(header + body)
+            self._process.stdin.write(request)
             self._process.stdin.flush()
         except BrokenPipeError:
             self._died()
-        head = self._read(24)
-        status, cycles, error, busy, count = (int.from_bytes(head[0:4], "little"), int.from_bytes(head[4:12], "little"),
-                                              int.from_bytes(head[12:16], "little"),
-                                              int.from_bytes(head[16:20], "little"),
-                                              int.from_bytes(head[20:24], "little"))
+        status, cycles, error, busy, count = struct.unpack("<IQIII", self._read(24))
         words = np.frombuffer(self._read(8 * count), dtype="<u8")
         reply = {"index": (words & ((1 << _INDEX_BITS) - 1)).astype(np.int64).tolist(),
                  "cost": (words >> _INDEX_BITS).astype(np.uint32).tolist(),

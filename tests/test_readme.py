@@ -8,14 +8,14 @@ from pathlib import Path
 
 import pytest
 
-from host.cli import build_parser
+from host.cli import subcommands
 
 ROOT = Path(__file__).resolve().parent.parent
 MANUALS = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
 #: The README is the user's door: what it is, the commands, a section per capability, a few tables.
 README_MAX_LINES = 350
 
-SUBCOMMANDS = sorted(build_parser()._subparsers._group_actions[0].choices)
+SUBCOMMANDS = subcommands()
 
 
 def _code(text):

@@ -30,7 +30,7 @@ from hw.kernel.sampling import sampling_register_names
 __all__ = ["Field", "Register", "RegisterMap", "MAGIC", "VERSION", "AXIL_ADDR_BITS",
            "CTRL_START", "CTRL_SOFT_RESET", "CTRL_IRQ_EN",
            "STATUS_BUSY", "STATUS_DONE", "STATUS_ERR_START", "STATUS_ERR_OVERFLOW", "STATUS_ERR_BUSY",
-           "STATUS_ERR_TLAST", "STATUS_ERR_LOST"]
+           "STATUS_ERR_TLAST", "STATUS_ERR_LOST", "STATUS_ERROR_SHIFT"]
 
 MAGIC = 0x4D505049          # ASCII "MPPI"
 VERSION = 0x0001_0000        # major.minor in the upper / lower 16 bits
@@ -42,6 +42,8 @@ CTRL_START, CTRL_SOFT_RESET, CTRL_IRQ_EN = 1 << 0, 1 << 1, 1 << 2
 STATUS_BUSY, STATUS_DONE = 1 << 0, 1 << 1
 STATUS_ERR_START, STATUS_ERR_OVERFLOW, STATUS_ERR_BUSY, STATUS_ERR_TLAST = 1 << 4, 1 << 5, 1 << 6, 1 << 7
 STATUS_ERR_LOST = 1 << 8
+#: STATUS above this bit holds only error flags (ERR_START first): what a host reports as its errors.
+STATUS_ERROR_SHIFT = STATUS_ERR_START.bit_length() - 1
 
 
 @dataclass(frozen=True)
