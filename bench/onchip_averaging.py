@@ -2,7 +2,7 @@
 
     python bench/onchip_averaging.py [-P 2] [-H 25] [-S 5] [-N 200] [--synth] [--synth-array]
 
-Cycles (:meth:`hw.rollout.emit.ArrayDesign.mppi_cycles`, the model the RTL tests check against the
+Cycles (:meth:`hw.rollout.assemble.AssembledArray.mppi_cycles`, the model the RTL tests check against the
 simulation): start to the N-th cost at the averaging unit, the unit's passes, the result words.
 Bytes per control step each way, counted from the register map: host -> chip the register writes (N,
 x0, p, the sampling and averaging words, 4 bytes each) and the nominal (H x nu float32, S beats); chip ->
@@ -21,25 +21,24 @@ from pathlib import Path
 from hw.config import ArrayConfig
 from hw.rollout import build_array
 from hw.rollout.arbiter import INDEX_BITS
+from host.link import link_bytes
 
 
 def traffic(design, n):
-    """{bus: (bytes host -> chip, bytes chip -> host)} of one averaged batch of ``n``."""
-    cfg, nu = design.cfg, design.array.nu
-    regs = design.n_addr + 1 + design.n_sampling + design.n_averaging          # N, x0, p, sampling, averaging
-    to_chip = 4 * regs + 4 * cfg.horizon * nu
-    words = design.n_results
-    control = 2 * 4                                                               # CTRL, STATUS (AXI)
-    return {"native": (to_chip, words * (INDEX_BITS + 32) // 8), "axi": (to_chip + control, words * 8),
-            "host averaging, axi": (4 * (design.n_addr + 1 + design.n_sampling) + 4 * cfg.horizon * nu + control,
-                                    n * 8)}
+    """{bus: (bytes host -> chip, bytes chip -> host)} of one averaged batch of ``n``
+    (:func:`host.link.link_bytes`; the native bus writes no CTRL / STATUS and sends 48-bit result beats)."""
+    averaged, sampled = (link_bytes(design.cfg, mode, n) for mode in ("onchip_averaging", "onchip_sampling"))
+    native_out = design.layout.output_words(n, averaged=True) * (INDEX_BITS + 32) // 8
+    return {"native": (averaged.to_chip_total - averaged.to_chip["control"], native_out),
+            "axi": (averaged.to_chip_total, averaged.from_chip_total),
+            "host averaging, axi": (sampled.to_chip_total, sampled.from_chip_total)}
 
 
 def synth_averager(design, out_dir):
     from hw.synth import synthesize
     from hw.synth.hierarchy import units_from_hierarchy
     files = design.library.write(out_dir)
-    name = next(m for m in design.library.texts if m.startswith("mppi_averager_"))
+    name = design.modules["averager"]
     return synthesize(units_from_hierarchy(files, name), mode="per-module", jobs=1)
 
 

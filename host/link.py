@@ -9,35 +9,28 @@ the controller sends and receives in each mode (:data:`LINK_MODES`):
                       AVG_TEMPERATURE, written every batch by the engine); u* back
                       (H x nu words and j_min, j_max, weight_sum, finite), no costs.
 
-Sizes: a register write is one 32-bit word (:data:`REGISTER_BYTES`, the address phase not counted);
-an input beat is K x nu float32, S beats a rollout (``s_axis_u``, H x nu float32 in all); a cost beat and a u* result word are one 64-bit
-``m_axis_cost`` beat each (:data:`STREAM_BEAT_BYTES`). Control words: CTRL = START | IRQ_EN and
-STATUS = DONE (clear); completion is signalled by ``irq``, so no status is polled and nothing is read
-over AXI4-Lite. The cost parameters are written every step (the reference moves with the integral
-action and the guide).
+Every count is the shape's :class:`hw.layout.HostLayout`'s. Sizes: a register write is one
+32-bit word (:data:`REGISTER_BYTES`, the address phase not counted); an input beat is K x nu
+float32, S beats a rollout (``s_axis_u``, H x nu float32 in all); a cost beat and a u* result word
+are one 64-bit ``m_axis_cost`` beat each (:data:`STREAM_BEAT_BYTES`). Control words: CTRL = START |
+IRQ_EN and STATUS = DONE (clear); completion is signalled by ``irq``, so no status is polled and
+nothing is read over AXI4-Lite. The cost parameters are written every step (the reference moves
+with the integral action and the guide).
 """
 
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass, replace
 
-from hw.bus.regmap import RegisterMap
 from hw.kernel import get_model
-from hw.mppi.average import MppiResult
-from hw.rollout.array import AVERAGING_REGISTERS
+from hw.layout import HostLayout
 
 __all__ = ["LINK_MODES", "LinkBytes", "link_bytes", "link_mode", "REGISTER_BYTES", "STREAM_BEAT_BYTES",
-           "CONTROL_WRITES", "WEIGHTING_WORDS", "RESULT_SCALARS"]
+           "CONTROL_WRITES"]
 
 LINK_MODES = ("host_sampling", "onchip_sampling", "onchip_averaging")
 REGISTER_BYTES = 4
 STREAM_BEAT_BYTES = 8
 #: CTRL = START | IRQ_EN, then STATUS = DONE to clear it.
 CONTROL_WRITES = 2
-#: The averaging registers the engine writes every batch (:data:`hw.rollout.array.AVERAGING_REGISTERS`):
-#: AVG_ENABLE and :func:`hw.mppi.weights.check_weighting`'s (mode, temperature).
-WEIGHTING_WORDS = len(AVERAGING_REGISTERS)
-#: The result words after u*: j_min, j_max, weight_sum, finite (:class:`hw.mppi.average.MppiResult`
-#: without u_star and the costs, which stay on the chip).
-RESULT_SCALARS = len([f for f in fields(MppiResult) if f.name not in ("u_star", "costs")])
 
 
 @dataclass(frozen=True)
@@ -78,19 +71,16 @@ def link_bytes(cfg, mode, n):
     if isinstance(n, bool) or not isinstance(n, int) or not 1 <= n <= cfg.max_rollouts:
         raise ValueError(f"n = {n!r} rollouts; the array takes 1 to {cfg.max_rollouts}")
     model = get_model(cfg.model)
-    onchip = mode != "host_sampling"
-    regmap = RegisterMap(replace(cfg, sampling="onchip" if onchip else "host"), model.nx, model.nu, model.params.size)
-    words = lambda prefix: sum(r.name.startswith(prefix) for r in regmap.registers)
-    to_chip = {"N": REGISTER_BYTES, "x0": REGISTER_BYTES * words("X0_"),
-               "params": REGISTER_BYTES * words("PARAMS_")}
+    onchip, averaged = mode != "host_sampling", mode == "onchip_averaging"
+    shape = replace(cfg, sampling="onchip" if onchip else "host", averaging="onchip" if averaged else "host")
+    layout = HostLayout.of(shape, model.nx, model.nu, model.params.size)
+    to_chip = {"N": REGISTER_BYTES, "x0": REGISTER_BYTES * layout.nx, "params": REGISTER_BYTES * layout.n_params}
     if onchip:
-        to_chip["sampling"] = REGISTER_BYTES * len(regmap.sampling_names)
-    if mode == "onchip_averaging":
-        to_chip["weighting"] = REGISTER_BYTES * WEIGHTING_WORDS
+        to_chip["sampling"] = REGISTER_BYTES * layout.n_sampling
+    if averaged:
+        to_chip["weighting"] = REGISTER_BYTES * layout.n_averaging
     to_chip["control"] = REGISTER_BYTES * CONTROL_WRITES
-    to_chip["inputs"] = 4 * regmap.beat_words * regmap.input_beats(n)
-    if mode == "onchip_averaging":
-        from_chip = {"u_star": STREAM_BEAT_BYTES * (cfg.horizon * model.nu + RESULT_SCALARS)}
-    else:
-        from_chip = {"costs": STREAM_BEAT_BYTES * n}
+    to_chip["inputs"] = 4 * layout.input_words(n)
+    words = STREAM_BEAT_BYTES * layout.output_words(n, averaged)
+    from_chip = {"u_star": words} if averaged else {"costs": words}
     return LinkBytes(to_chip, from_chip)

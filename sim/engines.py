@@ -105,7 +105,7 @@ class RTLEngine(EngineBase):
         self._tmp = tempfile.TemporaryDirectory(prefix="bridge_")
         self._axi_spec = Path(self._tmp.name) / "axi_spec.json"
         regmap = self.design.regmap
-        self._axi_spec.write_text(json.dumps({"regmap": regmap.to_dict(), "beat_bytes": 4 * regmap.beat_words,
+        self._axi_spec.write_text(json.dumps({"regmap": regmap.to_dict(), "beat_bytes": 4 * regmap.layout.beat_words,
                                               "beats_per_rollout": cfg.stage_size}))
         address = str(Path(self._tmp.name) / "socket")
         key = secrets.token_hex(16)
@@ -163,7 +163,7 @@ class RTLEngine(EngineBase):
         u_seq = np.asarray(u_seq, dtype=np.float32)
         n = u_seq.shape[0] if n is None else n
         self._seed += 1
-        msg = {"cmd": "batch", "n": n, "n_addr": self.design.n_addr,
+        msg = {"cmd": "batch", "n": n, "n_addr": self.design.layout.n_addr,
                "x0": x0.view(np.uint32).tolist(), "p": params.to_vector().view(np.uint32).tolist(),
                "writes": [list(w) for w in writes],
                "u": _pack_rows(input_beats(u_seq, self.cfg.stage_size)),             # S beats per rollout
@@ -200,11 +200,11 @@ class RTLEngine(EngineBase):
     def _sampling_writes(self, words, avg_enable, mode=0, temperature=0):
         """(address, uint32) register writes of the sampling words, then (on an averaging array) the
         averaging registers AVG_ENABLE, AVG_MODE, AVG_TEMPERATURE; AXI byte offsets with ``bus="axi"``."""
-        regmap, design = self.design.regmap, self.design
-        sampling = regmap.sampling if self.bus == "axi" else lambda k: design.sampling_addr + k
+        regmap, layout = self.design.regmap, self.design.layout
+        sampling = regmap.sampling if self.bus == "axi" else lambda k: layout.sampling_addr + k
         writes = [(sampling(k), int(w)) for k, w in enumerate(words)]
-        if self.cfg.averaging == "onchip":
-            averaging = regmap.averaging_reg if self.bus == "axi" else lambda k: design.averaging_addr + k
+        if layout.onchip_averaging:
+            averaging = regmap.averaging_reg if self.bus == "axi" else lambda k: layout.averaging_addr + k
             writes += [(averaging(k), int(w)) for k, w in enumerate((avg_enable, mode, temperature))]
         return writes
 
@@ -226,14 +226,15 @@ class RTLEngine(EngineBase):
         x0, nominal, words, p, n = self.check_sampled_batch(x0, nominal, sp, params, n)
         writes = self._sampling_writes(words, 1, int(np.float32(mode).view(np.uint32)),
                                        int(np.float32(temperature).view(np.uint32)))
-        count = self.design.n_results
+        layout = self.design.layout
+        count = layout.result_words
         reply = self.run_batch(x0, nominal[None], params, n=n, writes=writes, words_out=count,
                                cycle_limit=4 * self.design.mppi_cycles(n).total + 4 * count + 1000)
         out = self._words(reply, count, "result words").view(np.uint32)
-        H, nu = nominal.shape
-        u_star = out[:H * nu].reshape(H, nu).view(np.float32)
-        j_min, j_max, weight_sum = (np.uint32(w).view(np.float32) for w in out[H * nu:H * nu + 3])
-        return MppiResult(u_star, j_min, j_max, weight_sum, int(out[H * nu + 3]), None)
+        word = lambda name: out[layout.result_word(name)]
+        u_star = out[:layout.result_word("j_min")].reshape(nominal.shape).view(np.float32)
+        j_min, j_max, weight_sum = (word(name).view(np.float32) for name in ("j_min", "j_max", "weight_sum"))
+        return MppiResult(u_star, j_min, j_max, weight_sum, int(word("finite")), None)
 
     def _costs(self, reply, n):
         """J (n,) float32 from a bridge reply, after checking its error flags and indices."""

@@ -45,7 +45,7 @@ class NativeBridge:
     """A running driver for one array; :meth:`request` takes and returns the cocotb bridge's messages."""
 
     def __init__(self, design, files):
-        self.top, self.beat_words = design.top, design.regmap.beat_words
+        self.top, self.beat_words = design.top, design.layout.beat_words
         self.binary = build_native(design, files)
         self._process = subprocess.Popen([str(self.binary)], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
                                          stderr=subprocess.PIPE)

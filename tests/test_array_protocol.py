@@ -17,7 +17,7 @@ from amaranth.sim import Simulator
 from hw.config import ArrayConfig, Fold
 from hw.kernel import DoubleIntegrator, ParamLayout, tree_sum
 from hw.kernel.golden import rollout_costs
-from hw.rollout import ERR_BUSY, ERR_OVERFLOW, ERR_START, ArrayDesign, assemble_array
+from hw.rollout import ERR_BUSY, ERR_OVERFLOW, ERR_START, assemble_array
 from hw.rollout.array import check_widths
 from hw.rollout.loader import input_beats
 from hw.dataflow import ii_bound
@@ -67,7 +67,7 @@ class Host:
     def __init__(self, ctx, built, model, cfg):
         self.ctx, self.built, self.model, self.cfg = ctx, built, model, cfg
         self.dut = built.array
-        self.n_addr = self.dut.n_addr
+        self.n_addr = self.dut.layout.n_addr
         self.transfers = []           # (index, cost bits), in transfer order
         self.ticks = 0                # clock edges since the script began (one before it: Bench._main)
 
@@ -222,7 +222,7 @@ def test_batch_sizes_and_cycles(bench):
 def design_cycles(built, n):
     """The cycle bound from start to done for N = n: the static schedule to the last FIFO write, then
     one cost per cycle out and 4 cycles of FIFO, output register and done (as tests/test_array.py)."""
-    return ArrayDesign.of(built, cfg=CFG, top="", library=None).batch_cycles(n) + n + 4
+    return built.batch_cycles(n) + n + 4
 
 
 def test_back_pressure(bench):

@@ -55,7 +55,7 @@ def test_axi_top_with_cocotbext_axi(design, simulator, tmp_path, record_property
     model = SHAPE.build_model()
     sizes = (SHAPE.max_rollouts, 3, 1, 5) if simulator == "verilator" else (SHAPE.max_rollouts, 1)   # Icarus: slower
     batches = [make_batch(SHAPE, model, n, seed) for seed, n in enumerate(sizes)]
-    spec = {"regmap": design.regmap.to_dict(), "beat_bytes": 4 * design.regmap.beat_words, "beats_per_rollout": SHAPE.stage_size, "nmax": SHAPE.max_rollouts,
+    spec = {"regmap": design.regmap.to_dict(), "beat_bytes": 4 * design.layout.beat_words, "beats_per_rollout": SHAPE.stage_size, "nmax": SHAPE.max_rollouts,
             "nx": model.nx, "n_params": model.params.size, "batches": batches}
     (tmp_path / "spec.json").write_text(json.dumps(spec))
     files = design.library.write(BUILD_ROOT / "verilog" / "array" / SHAPE.tag)

@@ -188,7 +188,8 @@ def test_averaging_registers_follow_the_sampling_registers():
     """Native cfg_addr: AVG_ENABLE right after the sampling words; the mode words are the weights' ones."""
     from hw.rollout.assemble import assemble_array
     built = assemble_array(SHAPE_C, SHAPE_C.build_model())
-    array = built.array
-    assert (array.sampling_addr, array.n_sampling, array.averaging_addr, array.n_averaging, array.n_results) == \
+    lay = built.layout
+    assert built.array.layout is lay and built.regmap.layout == lay
+    assert (lay.sampling_addr, lay.n_sampling, lay.averaging_addr, lay.n_averaging, lay.result_words) == \
         (13 + 54 + 1, 14, 13 + 54 + 1 + 14, 3, 2 * 4 + 4)
     assert built.averager.horizon == 2 and MODE_NORMALIZED == np.float32(1.0) and MODE_LAMBDA == np.float32(0.0)

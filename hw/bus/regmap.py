@@ -8,7 +8,9 @@ on-chip sampling (``cfg.sampling == "onchip"``) a third window holds the samplin
 BATCH, SIGMA_c, U_MIN_c, U_MAX_c) and the input stream carries one rollout per batch, the nominal.
 With on-chip averaging (``cfg.averaging == "onchip"``) three more registers follow at 0x340
 (AVG_ENABLE, AVG_MODE, AVG_TEMPERATURE: :mod:`hw.rollout.array`); a batch with AVG_ENABLE set sends
-H * nu + 4 result words on ``m_axis_cost`` instead of N costs (TLAST on the last).
+the H * nu + 4 result words on ``m_axis_cost`` instead of N costs (TLAST on the last). The words'
+order, the input beats and the array's own register addresses come from the shape's
+:class:`hw.layout.HostLayout` (:attr:`RegisterMap.layout`).
 :class:`hw.bus.top.AxiTop` decodes addresses from this map, the C header and the testbenches read
 the same offsets, so a register moved here moves everywhere.
 
@@ -25,7 +27,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 from hw.kernel import MODELS
-from hw.kernel.sampling import sampling_register_names
+from hw.layout import HostLayout
 
 __all__ = ["Field", "Register", "RegisterMap", "MAGIC", "VERSION", "AXIL_ADDR_BITS",
            "CTRL_START", "CTRL_SOFT_RESET", "CTRL_IRQ_EN",
@@ -86,6 +88,9 @@ class RegisterMap:
 
     def __init__(self, cfg, nx, nu, n_params):
         self.cfg, self.nx, self.nu, self.n_params = cfg, nx, nu, n_params
+        #: The shape's :class:`hw.layout.HostLayout`: input beats, result words, the array's
+        #: own register addresses (the AXI top writes them through).
+        self.layout = layout = HostLayout.of(cfg, nx, nu, n_params)
         if 4 * nx > PARAMS_BASE - X0_BASE:
             raise ValueError(f"x0 of {nx} words does not fit the {(PARAMS_BASE - X0_BASE) // 4}-word x0 window")
         self.onchip = cfg.sampling == "onchip"
@@ -93,13 +98,12 @@ class RegisterMap:
         if PARAMS_BASE + 4 * n_params > params_end:
             raise ValueError(f"params of {n_params} words do not fit the "
                              f"{(params_end - PARAMS_BASE) // 4}-word params window")
-        self.sampling_names = ([n.replace("[", "_").replace("]", "").upper() for n in sampling_register_names(nu)]
-                               if self.onchip else [])
+        self.sampling_names = [n.replace("[", "_").replace("]", "").upper() for n in layout.sampling_names]
         if AVERAGING_BASE < SAMPLING_BASE + 4 * len(self.sampling_names):
             raise ValueError(f"{len(self.sampling_names)} sampling words do not fit below the averaging "
                              f"registers at {AVERAGING_BASE:#x}")
-        self.averaging = cfg.averaging == "onchip"
-        self.averaging_names = ["AVG_ENABLE", "AVG_MODE", "AVG_TEMPERATURE"] if self.averaging else []
+        self.averaging = layout.onchip_averaging
+        self.averaging_names = list(layout.averaging_names)
         model_id = list(MODELS).index(cfg.model)
         ident = [("MAGIC", MAGIC, "0x4D505049, ASCII \"MPPI\""),
                  ("VERSION", VERSION, "register map version: major in [31:16], minor in [15:0]"),
@@ -144,7 +148,7 @@ class RegisterMap:
                      "generator key word (uint32)" if k < 2 else "float32 bits"), busy_locked=True)
                  for k, name in enumerate(self.sampling_names)]
         avg_docs = {"AVG_ENABLE": "on-chip averaging: bit 0 set: the batch is averaged on chip and m_axis_cost "
-                                  f"carries {cfg.horizon * nu + 4} result words (u*[t][c] at index t * {nu} + c, "
+                                  f"carries {layout.result_words} result words (u*[t][c] at index t * {nu} + c, "
                                   "then J_min, J_max, weight sum, finite count) instead of N costs",
                     "AVG_MODE": "on-chip averaging: weighting, float32 bits (1.0 normalized, 0.0 lambda)",
                     "AVG_TEMPERATURE": "on-chip averaging: h (normalized) or lambda, float32 bits"}
@@ -169,25 +173,6 @@ class RegisterMap:
     def averaging_reg(self, k):
         """Byte offset of averaging word k (AVG_ENABLE, AVG_MODE, AVG_TEMPERATURE; on-chip averaging)."""
         return AVERAGING_BASE + 4 * k
-
-    @property
-    def result_words(self):
-        """Beats on ``m_axis_cost`` of a batch averaged on chip: u* (H * nu), J_min, J_max, weight sum, finite."""
-        return self.cfg.horizon * self.nu + 4
-
-    @property
-    def beat_words(self):
-        """Float32 words of an ``s_axis_u`` beat: K * nu, one iteration of a rollout (:func:`hw.rollout.loader.input_beats`)."""
-        return self.cfg.stages * self.nu
-
-    @property
-    def rollouts_per_batch(self):
-        """Rollouts a batch's input stream carries: ``None`` (N) or 1 (on-chip sampling: the nominal)."""
-        return 1 if self.onchip else None
-
-    def input_beats(self, n):
-        """``s_axis_u`` beats of a batch of ``n`` rollouts: S per rollout sent (the nominal's S on chip)."""
-        return self.cfg.stage_size * (self.rollouts_per_batch or n)
 
     def to_dict(self):
         return {"shape": self.cfg.tag, "addr_bits": AXIL_ADDR_BITS, "data_bits": 32,
@@ -236,15 +221,15 @@ class RegisterMap:
                   f"#define MPPI_PARAMS_OFFSET(k) (0x{PARAMS_BASE:03X}u + 4u * (k))",
                   f"#define MPPI_PARAMS_COUNT {self.n_params}u", "",
                   f"/* s_axis_u: {self.cfg.stage_size} beat(s) per {'batch (the nominal)' if self.onchip else 'rollout'}, "
-                  f"{self.beat_words} float32 words each (beat s: u[k * {self.cfg.stage_size} + s][c] at word k * "
+                  f"{self.layout.beat_words} float32 words each (beat s: u[k * {self.cfg.stage_size} + s][c] at word k * "
                   f"{self.nu} + c); m_axis_cost: 64 bits, rollout index in [15:0], cost (float32) in [63:32]. */",
-                  f"#define MPPI_U_BEAT_WORDS {self.beat_words}u",
+                  f"#define MPPI_U_BEAT_WORDS {self.layout.beat_words}u",
                   f"#define MPPI_U_BEATS_PER_ROLLOUT {self.cfg.stage_size}u", ""]
         if self.averaging:
             lines += ["/* AVG_ENABLE set: m_axis_cost carries MPPI_RESULT_WORDS beats, index k in [15:0], word in "
                       "[63:32]: u*[t][c] at k = t * NU + c, then J_min, J_max, weight sum (float32), finite (uint32). */",
-                      f"#define MPPI_RESULT_WORDS {self.result_words}u",
-                      f"#define MPPI_RESULT_J_MIN {self.result_words - 4}u", ""]
+                      f"#define MPPI_RESULT_WORDS {self.layout.result_words}u",
+                      f"#define MPPI_RESULT_J_MIN {self.layout.result_word('j_min')}u", ""]
         lines += [f"#endif /* {guard} */", ""]
         return "\n".join(lines)
 

@@ -45,16 +45,14 @@ class AxiTop(wiring.Component):
     ----------
     array : the array component, or a black box with its ports; it runs in this top's reset
         domain (``aresetn`` or soft reset).
-    regmap : :class:`hw.bus.regmap.RegisterMap` of the array's shape.
-    n_addr : the array's ``cfg_addr`` of N (:attr:`RolloutArray.n_addr`).
+    regmap : :class:`hw.bus.regmap.RegisterMap` of the array's shape; its
+        :attr:`~hw.bus.regmap.RegisterMap.layout` gives the array's own register addresses, the input
+        beats and the result words.
     """
 
-    def __init__(self, array, regmap, n_addr):
-        cfg = regmap.cfg
-        self._array, self.regmap, self.n_addr = array, regmap, n_addr
-        u_bits = 32 * regmap.beat_words
-        if n_addr != regmap.nx + regmap.n_params:
-            raise ValueError(f"array N address {n_addr} is not nx + n_params = {regmap.nx + regmap.n_params}")
+    def __init__(self, array, regmap):
+        self._array, self.regmap = array, regmap
+        u_bits = 32 * regmap.layout.beat_words
         members = {"aclk": In(1), "aresetn": In(1)}
         members.update({f"s_axil_{name}": member for name, member in axil_members(AXIL_ADDR_BITS).items()})
         members.update({"s_axis_u_tdata": In(u_bits), "s_axis_u_tvalid": In(1), "s_axis_u_tready": Out(1),
@@ -66,7 +64,8 @@ class AxiTop(wiring.Component):
     def elaborate(self, platform):
         m = Module()
         rm, arr = self.regmap, self._array
-        nx, n_p, nmax = rm.nx, rm.n_params, rm.cfg.max_rollouts
+        lay = rm.layout
+        nx, n_p, nmax = lay.nx, lay.n_params, lay.max_rollouts
 
         # Clocks: ``sync`` (bus handshakes) resets on aresetn; ``core`` (array, registers) also on soft reset.
         soft_reset = Signal()
@@ -82,17 +81,16 @@ class AxiTop(wiring.Component):
 
         # Registers of the map (core domain).
         n = Signal(range(nmax + 1))
-        u_count = Signal(range(rm.input_beats(nmax) + 1))
-        cost_count = Signal(range(max(nmax, rm.result_words if rm.averaging else 0) + 1))
+        u_count = Signal(range(lay.input_beats(nmax) + 1))
+        cost_count = Signal(range(max(nmax, lay.result_words) + 1))
         irq_en, done, err_tlast = Signal(), Signal(), Signal()
         x0 = Signal(data.ArrayLayout(32, nx))
         p = Signal(data.ArrayLayout(32, n_p))
-        n_s = len(rm.sampling_names)
+        n_s, n_a = lay.n_sampling, lay.n_averaging
         sampling = Signal(data.ArrayLayout(32, max(n_s, 1)))
-        n_a = len(rm.averaging_names)
         averaging = Signal(data.ArrayLayout(32, max(n_a, 1)))
-        out_words = Mux(averaging[0][0], rm.result_words, n) if n_a else n   # beats on m_axis_cost per batch
-        beats = rm.input_beats(n)                              # input beats a batch needs (n * S or S)
+        out_words = Mux(averaging[0][0], lay.result_words, n) if n_a else n   # beats on m_axis_cost per batch
+        beats = lay.input_beats(n)                             # input beats a batch needs (n * S or S)
         busy = arr.busy
 
         # Writes: decode, answer, then act only on OKAY.
@@ -131,18 +129,18 @@ class AxiTop(wiring.Component):
             for k in range(n_p):
                 with m.If(addr == rm.params(k)):
                     m.d.core += p[k].eq(wdata)
-                    m.d.comb += [cfg_we.eq(1), arr.cfg_addr.eq(nx + k)]
+                    m.d.comb += [cfg_we.eq(1), arr.cfg_addr.eq(lay.params_addr + k)]
             for k in range(n_s):
                 with m.If(addr == rm.sampling(k)):
                     m.d.core += sampling[k].eq(wdata)
-                    m.d.comb += [cfg_we.eq(1), arr.cfg_addr.eq(self.n_addr + 1 + k)]
+                    m.d.comb += [cfg_we.eq(1), arr.cfg_addr.eq(lay.sampling_addr + k)]
             for k in range(n_a):
                 with m.If(addr == rm.averaging_reg(k)):
                     m.d.core += averaging[k].eq(wdata)
-                    m.d.comb += [cfg_we.eq(1), arr.cfg_addr.eq(self.n_addr + 1 + n_s + k)]
+                    m.d.comb += [cfg_we.eq(1), arr.cfg_addr.eq(lay.averaging_addr + k)]
             with m.If(addr == rm["N"].offset):
                 m.d.core += [n.eq(wdata), u_count.eq(0), done.eq(0), err_tlast.eq(0)]
-                m.d.comb += [cfg_we.eq(1), arr.cfg_addr.eq(self.n_addr)]
+                m.d.comb += [cfg_we.eq(1), arr.cfg_addr.eq(lay.n_addr)]
             with m.If(addr == rm["CTRL"].offset):
                 m.d.core += irq_en.eq((wdata & CTRL_IRQ_EN).any())
                 m.d.sync += soft_reset.eq((wdata & CTRL_SOFT_RESET).any())

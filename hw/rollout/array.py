@@ -3,9 +3,9 @@
 Host protocol (all on the rising clock edge, ``sync`` domain):
 
 1. Register writes (``cfg_we``, ``cfg_addr``, ``cfg_data``): addresses ``0 .. nx-1`` the initial
-   state x0, ``nx .. nx+np-1`` the cost parameters p, :attr:`RolloutArray.n_addr` the batch size N
-   (see :mod:`.regfile`). Writing N announces a batch: it clears ``done`` and ``error`` and rewinds
-   the input counters. An N outside 1 .. NMAX announces no batch: start is refused until a valid N.
+   state x0, ``nx .. nx+np-1`` the cost parameters p, ``n_addr`` the batch size N (the map:
+   :class:`hw.layout.HostLayout`, :attr:`RolloutArray.layout`). Writing N announces a batch: it
+   clears ``done`` and ``error`` and rewinds the input counters. An N outside 1 .. NMAX announces no batch: start is refused until a valid N.
 2. Inputs: N rollouts i = 0 .. N-1 on ``i_u``, S beats each, one per iteration s = 0 .. S-1
    (:func:`~.loader.input_beats`): beat s holds K * nu float32, word k * nu + c input channel c at
    step k * S + s (with S = 1, the rollout's whole sequence, word t * nu + c at step t). A beat
@@ -24,12 +24,12 @@ Host protocol (all on the rising clock edge, ``sync`` domain):
    Error bits are sticky until N is written; :data:`ERROR_NAMES` names them.
 
 On-chip sampling (``cfg.sampling == "onchip"``): after N come the sampling registers (seed, batch,
-sigma, u_min, u_max: :attr:`RolloutArray.sampling_addr` onwards, see :mod:`.regfile`), and the batch's
+sigma, u_min, u_max: ``sampling_addr`` onwards), and the batch's
 inputs are **one** rollout's S beats on ``i_u``, the nominal sequence (same layout), which land in
 every pipeline's stages; each stage draws its rollouts' inputs from it. A start needs those beats.
 
 On-chip averaging (``cfg.averaging == "onchip"``, on-chip sampling too): after the sampling
-registers come three averaging registers (:attr:`RolloutArray.averaging_addr` onwards):
+registers come three averaging registers (``averaging_addr`` onwards):
 AVG_ENABLE (bit 0), AVG_MODE (float32 ``hw.mppi.weights.MODE_NORMALIZED`` / ``MODE_LAMBDA``) and
 AVG_TEMPERATURE (float32 h or lambda, as :func:`hw.mppi.weights.check_weighting` returns them). A
 start takes AVG_ENABLE for its batch:
@@ -38,12 +38,13 @@ start takes AVG_ENABLE for its batch:
 - 1: the costs go into the averaging unit (:class:`hw.mppi.averager.Averager`; ``o_cost`` is idle
   meanwhile), the N-th cost starts it with the batch's key and sigma / u_min / u_max (the sampling
   registers), the nominal of the batch's beats (kept in an H * nu * 32-bit register, each beat
-  shifted in as it is taken), N, AVG_MODE and AVG_TEMPERATURE. When it is done, ``H * nu + 4`` result words
+  shifted in as it is taken), N, AVG_MODE and AVG_TEMPERATURE. When it is done, the ``H * nu + 4`` result words
+  (:attr:`hw.layout.HostLayout.result_names`)
   leave on ``o_cost`` in the cost layout (word number k in the index field, the 32-bit word in the
   cost field), k in order: k = t * nu + c is u*[t, c], then J_min, J_max, the weight sum (float32
   bits) and the finite count (uint32). ``busy`` stays high until the last result word is
   transferred, then ``done`` rises. Back-pressure on ``o_cost`` holds the word (valid and payload
-  stay) until taken. Cycles: :meth:`hw.rollout.emit.ArrayDesign.mppi_cycles`.
+  stay) until taken. Cycles: :meth:`hw.rollout.assemble.AssembledArray.mppi_cycles`.
 
 Parameter settling: values the datapaths compute from parameters alone need
 ``settle_cycles`` (:attr:`hw.dataflow.Datapath.static_settle_cycles`, the larger of the rollout and
@@ -71,11 +72,11 @@ from amaranth.lib.wiring import In, Out
 from .arbiter import INDEX_BITS, CostArbiter, check_index_bits, output_layout
 from .interfaces import index_bits
 from .loader import InputLoader, beat_layout
-from .regfile import CFG_ADDR_BITS, RegisterFile, check_address_bits
+from hw.layout import CFG_ADDR_BITS, RESULT_SCALARS, HostLayout
+from .regfile import RegisterFile
 from .scheduler import Scheduler
 
-__all__ = ["RolloutArray", "output_layout", "check_widths", "AVERAGING_REGISTERS", "RESULT_SCALARS",
-           "averaging_words", "result_words", "ERR_START", "ERR_OVERFLOW", "ERR_BUSY", "ERR_LOST", "ERROR_NAMES", "error_names",
+__all__ = ["RolloutArray", "output_layout", "check_widths", "ERR_START", "ERR_OVERFLOW", "ERR_BUSY", "ERR_LOST", "ERROR_NAMES", "error_names",
            "INDEX_BITS", "CFG_ADDR_BITS"]
 
 ERR_START, ERR_OVERFLOW, ERR_BUSY, ERR_LOST = 1, 2, 4, 8
@@ -88,31 +89,10 @@ def error_names(flags):
     return ", ".join(name for mask, name in ERROR_NAMES.items() if flags & mask) or "none"
 
 
-def sampling_words(cfg, nu):
-    """Sampling registers of ``cfg``: 2 + 3 * nu with on-chip sampling (seed, batch, sigma, u_min, u_max), else 0."""
-    return 2 + 3 * nu if cfg.sampling == "onchip" else 0
-
-
-#: Averaging registers after the sampling words (on-chip averaging): AVG_ENABLE, AVG_MODE, AVG_TEMPERATURE.
-AVERAGING_REGISTERS = ("AVG_ENABLE", "AVG_MODE", "AVG_TEMPERATURE")
-#: Result words after u* (H * nu words) in on-chip averaging mode.
-RESULT_SCALARS = ("j_min", "j_max", "weight_sum", "finite")
-
-
-def averaging_words(cfg):
-    """Averaging registers of ``cfg``: 3 with on-chip averaging, else 0."""
-    return len(AVERAGING_REGISTERS) if cfg.averaging == "onchip" else 0
-
-
-def result_words(cfg, nu):
-    """Words a batch averaged on chip sends on ``o_cost``: u* (H * nu), J_min, J_max, weight sum, finite."""
-    return cfg.horizon * nu + len(RESULT_SCALARS)
-
-
 def check_widths(cfg, nx, n_params, nu=0):
     """Raise ``ValueError`` naming the numbers if NMAX or the register count exceed their fields."""
     check_index_bits(cfg.max_rollouts, cfg.pipelines)
-    check_address_bits(nx, n_params, sampling_words(cfg, nu), averaging_words(cfg))
+    HostLayout.of(cfg, nx, nu, n_params)
 
 
 class RolloutArray(wiring.Component):
@@ -154,12 +134,7 @@ class RolloutArray(wiring.Component):
         self.settle_cycles = settle_cycles
         self.ii = ii
         self.align = ii if align is None else align
-        self.n_addr = nx + n_params
-        self.sampling_addr = self.n_addr + 1          # first sampling register (on-chip sampling)
-        self.n_sampling = sampling_words(cfg, nu)
-        self.averaging_addr = self.sampling_addr + self.n_sampling   # AVG_ENABLE (on-chip averaging)
-        self.n_averaging = averaging_words(cfg)
-        self.n_results = result_words(cfg, nu) if averager is not None else 0
+        self.layout = HostLayout.of(cfg, nx, nu, n_params)
         self.idx_bits = index_bits(rollouts_per_pipeline)
         super().__init__({
             "cfg_we": In(1), "cfg_addr": In(CFG_ADDR_BITS), "cfg_data": In(32), "start": In(1),
@@ -171,9 +146,8 @@ class RolloutArray(wiring.Component):
     def elaborate(self, platform):
         m = Module()
         cfg, P, R = self.cfg, self.cfg.pipelines, self.rpp
-        onchip = self.n_sampling > 0
-        m.submodules.regs = regs = RegisterFile(self.nx, self.n_params, cfg.max_rollouts, self.settle_cycles,
-                                                self.n_sampling, self.n_averaging)
+        onchip = self.layout.onchip_sampling
+        m.submodules.regs = regs = RegisterFile(self.layout, self.settle_cycles)
         m.submodules.loader = loader = InputLoader(self.nu, cfg.horizon, cfg.stage_size, P, R, cfg.max_rollouts,
                                                    1 if onchip else None)
         m.submodules.scheduler = sched = Scheduler(P, cfg.stage_size, self.loop_cycles, R, cfg.max_rollouts, self.ii,
@@ -244,7 +218,9 @@ class RolloutArray(wiring.Component):
                      avg.key.eq(words[:64]), avg.sp.eq(words[64:]), avg.nominal.eq(nominal)]
 
         # Result words: from the unit's done (sticky, cleared at its start) to the last transfer.
-        results = [avg.u_star[k] for k in range(H * nu)] + [avg.j_min, avg.j_max, avg.weight_sum, avg.finite]
+        scalars = {"j_min": avg.j_min, "j_max": avg.j_max, "weight_sum": avg.weight_sum, "finite": avg.finite}
+        results = [avg.u_star[k] for k in range(H * nu)] + [scalars[name] for name in RESULT_SCALARS]
+        assert len(results) == self.layout.result_words
         waiting = Signal()                                    # the unit runs or its words are leaving
         k = Signal(range(len(results)))
         word = Signal(32)

@@ -15,14 +15,17 @@ from hw.kernel import trace_stages
 from hw.kernel.sampling import trace_sampled_stage
 from hw.mppi.averager import Averager
 
+from hw.bus.regmap import RegisterMap
+
 from .array import RolloutArray, check_widths
 from .interfaces import index_bits
+from hw.layout import HostLayout
 from .pipeline import Pipeline
 from .stage import RolloutStage
 from .terminal import TerminalStage
-from .timing import ArrayTiming, loop_cycles
+from .timing import ArrayTiming, MppiCycles
 
-__all__ = ["AssembledArray", "assemble_array", "array_timing", "stage_graphs", "inline"]
+__all__ = ["AssembledArray", "MODULE_ROLES", "assemble_array", "array_timing", "stage_graphs", "inline"]
 
 
 def inline(name, build, separate=False):
@@ -30,26 +33,90 @@ def inline(name, build, separate=False):
     return build()
 
 
-@dataclass
+#: What :attr:`AssembledArray.modules` names: the module of each part, by role.
+MODULE_ROLES = ("rollout", "terminal", "stage", "terminal_stage", "pipeline", "averager", "array", "axi")
+
+
+@dataclass(kw_only=True)
 class AssembledArray:
-    """The array top and the numbers derived while building it."""
+    """The array top and every fact derived while building it: the one place a host, a test or a
+    tool reads them from.
+
+    array : the :class:`~.array.RolloutArray`.
+    timing : :class:`~.timing.ArrayTiming` of exactly the datapaths built (on-chip sampling's sampled
+        rollout graph included).
+    layout : :class:`hw.layout.HostLayout`, the native register map, input beats and result words.
+    regmap : :class:`hw.bus.RegisterMap`, the AXI register map of the same shape.
+    modules : role (:data:`MODULE_ROLES`) -> module name; the averager's only with on-chip averaging.
+    rollouts_per_pipeline : R = ceil(NMAX / P).
+    averager : the averaging unit (:class:`hw.mppi.averager.Averager`; on-chip averaging), else ``None``.
+    """
 
     array: RolloutArray
-    rollout_latency: int          # datapath latency of one rollout iteration (cycles)
-    terminal_latency: int
-    loop_cycles: int              # L: stage recirculation period
-    rollouts_per_pipeline: int    # R
-    settle_cycles: int            # cycles parameters need after a write (static subexpressions)
-    ii: int = 1                   # cycles between input sets of every datapath (1: spatial)
-    averager: object = None       # the averaging unit (:class:`hw.mppi.averager.Averager`), on-chip averaging
-    terminal_ii: int = 0          # the terminal datapath's II when slower than ``ii`` (0: ``ii``)
+    timing: ArrayTiming
+    layout: HostLayout
+    regmap: RegisterMap
+    modules: dict
+    rollouts_per_pipeline: int
+    averager: object = None
 
     @property
-    def timing(self):
-        """The :class:`~.timing.ArrayTiming` of this array."""
-        cfg = self.array.cfg
-        return ArrayTiming(cfg.pipelines, cfg.horizon, cfg.stage_size, self.ii, self.rollout_latency,
-                           self.terminal_latency, self.settle_cycles, self.terminal_ii)
+    def cfg(self):
+        return self.array.cfg
+
+    @property
+    def ii(self):
+        """Cycles between input sets of every datapath (1: spatial)."""
+        return self.timing.ii
+
+    @property
+    def loop_cycles(self):
+        """L, the stage recirculation period."""
+        return self.timing.loop_cycles
+
+    @property
+    def rollout_latency(self):
+        return self.timing.rollout_latency
+
+    @property
+    def settle_cycles(self):
+        """The most a start waits for the parameters to settle after a write of p."""
+        return self.timing.settle_cycles
+
+    @property
+    def terminal_ii(self):
+        """The terminal datapath's II when slower than :attr:`ii`, else 0."""
+        return self.timing.terminal_ii
+
+    def batch_cycles(self, n):
+        """Cycles from ``start`` to the last cost entering a FIFO, for a batch of ``n`` rollouts, at
+        most (:meth:`~.timing.ArrayTiming.batch_cycles`: a folded array's start waits up to
+        ``timing.align - 1`` cycles for the phase, included; a start right after a write of p up to ``settle_cycles``)."""
+        return self.timing.batch_cycles(n)
+
+    def mppi_cycles(self, n):
+        """On-chip averaging: :class:`~.timing.MppiCycles` of a batch of ``n`` rollouts averaged on chip, from the
+        cycle ``start`` is accepted to the first cycle ``done`` is high (the cycle after the last result
+        word's transfer), with ``o_cost`` always ready; at most that for a folded array (its start
+        waits 0 .. align - 1 cycles for the phase, counted as align - 1;
+        :attr:`~.timing.ArrayTiming.align`).
+
+        ``rollouts``: start to the N-th cost leaving the arbiter, which starts the unit
+        (:meth:`~.timing.ArrayTiming.drain_cycles`: the static schedule's arrivals, queued one per cycle
+        through the arbiter, :data:`~.timing.ARBITER_CYCLES` behind the FIFO at the earliest);
+        ``averaging``: :meth:`hw.mppi.averager.Averager.cycles` (start to done; a batch without a
+        finite cost takes n + 4); ``results``: the H * nu + 4 words, one per cycle.
+        """
+        if self.averager is None:
+            raise ValueError(f"{self.modules['array']} has no averaging unit (averaging {self.cfg.averaging!r}); "
+                             "mppi_cycles needs ArrayConfig(averaging='onchip')")
+        rollouts = self.timing.drain_cycles(n)
+        return MppiCycles(rollouts, self.averager.cycles(n), self.layout.result_words)
+
+    def load_cycles(self, n):
+        """Host cycles to load a batch of ``n`` on the native bus: every register word and input beat, one
+        cycle each (:attr:`hw.layout.HostLayout.registers`, :meth:`hw.layout.HostLayout.input_beats`)."""
+        return self.layout.registers + self.layout.input_beats(n)
 
 
 def _folded_ii(fold, *graphs):
@@ -141,10 +208,9 @@ def assemble_array(cfg, model, latencies=None, instance=inline, name=None):
     :attr:`hw.config.ArrayConfig.model_tag`, which carries the vehicle's hash). Widths are checked
     (:func:`~.array.check_widths`) before anything is built. With ``cfg.sampling == "onchip"`` the
     rollout datapath is the sampled graph (:func:`hw.kernel.sampling.trace_sampled_stage`) and the
-    stage and pipeline modules are the on-chip ones (``..._onchip_..._p<P>``: they hold P). With
-    ``cfg.averaging == "onchip"`` the array holds an averaging unit (module
-    ``mppi_averager_h<H>_u<nu>_n<NMAX>``), spatial at ``latencies`` (the :mod:`hw.fp` defaults when
-    ``None``) also in a folded array.
+    stage and pipeline modules are the on-chip ones (:func:`module_names`). With
+    ``cfg.averaging == "onchip"`` the array holds an averaging unit, spatial at ``latencies`` (the
+    :mod:`hw.fp` defaults when ``None``) also in a folded array. Returns the :class:`AssembledArray`.
 
     Folded (``cfg.fold`` a :class:`hw.config.Fold`): both datapaths are
     :class:`~hw.dataflow.FoldedDatapath` on that budget, at one initiation interval (the larger of
@@ -174,29 +240,47 @@ def assemble_array(cfg, model, latencies=None, instance=inline, name=None):
     nx, nu, n_p = model.nx, model.nu, model.params.size
     idx = index_bits(R)
     settle = max(rollout_dp.static_settle_cycles, terminal_dp.static_settle_cycles)
-
+    timing = ArrayTiming(cfg.pipelines, cfg.horizon, S, ii, rollout_dp.latency, terminal_dp.latency, settle, slower)
+    loop = timing.loop_cycles
     P = cfg.pipelines
-    rollout_name = f"{name}_sampled_rollout_dp" if onchip else f"{name}_rollout_dp"
-    suffix = f"_onchip_p{P}" if onchip else ""
+    modules = module_names(cfg, model, R, name)
 
     def make_stage():
-        dp = instance(rollout_name, make_rollout_dp, separate=True)
+        dp = instance(modules["rollout"], make_rollout_dp, separate=True)
         return RolloutStage(dp, rollout_dp.latency, nx, nu, n_p, S, R, ii, P if onchip else None)
 
     def make_terminal():
-        dp = instance(f"{name}_terminal_dp", make_terminal_dp, separate=True)
+        dp = instance(modules["terminal"], make_terminal_dp, separate=True)
         return TerminalStage(dp, terminal_dp.latency, nx, n_p, idx, slower or ii, ii, loop // ii)
 
     def make_pipeline():
-        stages = [instance(f"{name}_stage_s{S}_r{R}{suffix}", make_stage) for _ in range(K)]
-        terminal = instance(f"{name}_terminal_r{R}", make_terminal)
+        stages = [instance(modules["stage"], make_stage) for _ in range(K)]
+        terminal = instance(modules["terminal_stage"], make_terminal)
         return Pipeline(stages, terminal, nx, nu, n_p, idx, S, R, onchip)
 
-    loop = loop_cycles(rollout_dp.latency, ii)
-    pipes = [instance(f"{name}_pipeline_k{K}_s{S}_r{R}{suffix}", make_pipeline) for _ in range(cfg.pipelines)]
+    pipes = [instance(modules["pipeline"], make_pipeline) for _ in range(cfg.pipelines)]
     averager = averager_module = None
     if cfg.averaging == "onchip":            # spatial, at the given (else default) latencies, even when folded
         averager = Averager(cfg.horizon, nu, cfg.max_rollouts, latencies, core_factory=core)
-        averager_module = instance(f"mppi_averager_h{cfg.horizon}_u{nu}_n{cfg.max_rollouts}", lambda: averager)
-    array = RolloutArray(cfg, pipes, nx, nu, n_p, loop, R, settle, ii, averager_module, align=max(ii, slower))
-    return AssembledArray(array, rollout_dp.latency, terminal_dp.latency, loop, R, settle, ii, averager, slower)
+        averager_module = instance(modules["averager"], lambda: averager)
+    array = RolloutArray(cfg, pipes, nx, nu, n_p, loop, R, settle, ii, averager_module, align=timing.align)
+    return AssembledArray(array=array, timing=timing, layout=array.layout, regmap=RegisterMap(cfg, nx, nu, n_p),
+                          modules=modules, rollouts_per_pipeline=R, averager=averager)
+
+
+def module_names(cfg, model, rollouts_per_pipeline, name=None):
+    """Role (:data:`MODULE_ROLES`) -> module name of the array for ``cfg``: ``<name>_rollout_dp``
+    (``_sampled_rollout_dp`` on chip), ``<name>_terminal_dp``, ``<name>_stage_s<S>_r<R>``,
+    ``<name>_terminal_r<R>``, ``<name>_pipeline_k<K>_s<S>_r<R>`` (on-chip sampling: with
+    ``_onchip_p<P>``, they hold P), ``mppi_averager_h<H>_u<nu>_n<NMAX>`` (on-chip averaging),
+    ``mppi_array_<tag>`` and ``mppi_axi_<tag>``. ``name`` defaults to ``model.name``."""
+    name = name or model.name
+    S, K, R, onchip = cfg.stage_size, cfg.stages, rollouts_per_pipeline, cfg.sampling == "onchip"
+    suffix = f"_onchip_p{cfg.pipelines}" if onchip else ""
+    modules = {"rollout": f"{name}_sampled_rollout_dp" if onchip else f"{name}_rollout_dp",
+               "terminal": f"{name}_terminal_dp", "stage": f"{name}_stage_s{S}_r{R}{suffix}",
+               "terminal_stage": f"{name}_terminal_r{R}", "pipeline": f"{name}_pipeline_k{K}_s{S}_r{R}{suffix}",
+               "array": f"mppi_array_{cfg.tag}", "axi": f"mppi_axi_{cfg.tag}"}
+    if cfg.averaging == "onchip":
+        modules["averager"] = f"mppi_averager_h{cfg.horizon}_u{model.nu}_n{cfg.max_rollouts}"
+    return modules

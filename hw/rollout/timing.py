@@ -28,7 +28,11 @@ With ``ii = 1`` all of this is the spatial schedule: ``L = latency + 1``, no wai
 
 from dataclasses import dataclass
 
-__all__ = ["ArrayTiming", "loop_cycles"]
+__all__ = ["ArrayTiming", "MppiCycles", "ARBITER_CYCLES", "loop_cycles"]
+
+#: Cycles from a cost entering its pipeline's FIFO to its transfer from the arbiter's output register,
+#: when the arbiter is free and ``o_cost`` ready (the FIFO's read, the registered output slot).
+ARBITER_CYCLES = 2
 
 
 def loop_cycles(latency, ii=1):
@@ -136,7 +140,7 @@ class ArrayTiming:
         per_pipe = self.costs(n, wait)
         return sorted(per_pipe[i // self.pipelines] for i in range(n))
 
-    def drain_cycles(self, n, wait=None, arbiter=2):
+    def drain_cycles(self, n, wait=None, arbiter=ARBITER_CYCLES):
         """Cycles from the accepted ``start`` to the transfer of the ``n``-th cost on ``o_cost`` when it is
         always ready: the arbiter takes one cost per cycle from the FIFOs (the lowest pipeline with one
         first), ``arbiter`` cycles after it enters a FIFO at the earliest (the FIFO's read, the registered
@@ -144,3 +148,22 @@ class ArrayTiming:
         costs behind it)."""
         times = self.arrivals(n, wait)
         return max(t + n - 1 - k for k, t in enumerate(times)) + arbiter
+
+
+@dataclass(frozen=True)
+class MppiCycles:
+    """Cycles of one MPPI iteration on an averaging array (:meth:`hw.rollout.assemble.AssembledArray.mppi_cycles`)."""
+
+    rollouts: int                 # start to the N-th cost at the averaging unit
+    averaging: int                # the unit's start to its done
+    results: int                  # the result words on o_cost, one per cycle
+
+    @property
+    def total(self):
+        """Start to the last result word."""
+        return self.rollouts + self.averaging + self.results
+
+    @property
+    def averaging_share(self):
+        """Averaging and result words over the rollouts: the share averaging adds to a batch."""
+        return (self.averaging + self.results) / self.rollouts

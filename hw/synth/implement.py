@@ -118,11 +118,9 @@ def unit_verilog(unit, out_dir, op=None, latency=None, pipelines=1, horizon=25, 
                       model=model, fold=fold)
     design = build_array(cfg)
     files = design.library.write(out_dir / "array" / cfg.tag)
-    R, K, name = design.rollouts_per_pipeline, cfg.stages, cfg.model_tag + cfg.fold_tag
-    top, steps = {"rollout": (f"{name}_rollout_dp", 1), "terminal": (f"{name}_terminal_dp", None),
-                  "stage": (f"{name}_stage_s{stage_size}_r{R}", 1),
-                  "pipeline": (f"{name}_pipeline_k{K}_s{stage_size}_r{R}", K),
-                  "array": (design.top, pipelines * K)}[unit]
+    role, steps = {"rollout": ("rollout", 1), "terminal": ("terminal", None), "stage": ("stage", 1),
+                   "pipeline": ("pipeline", cfg.stages), "array": ("array", pipelines * cfg.stages)}[unit]
+    top = design.modules[role]
     if top not in design.library.texts:
         raise RuntimeError(f"module {top} not emitted; modules: {', '.join(design.library.texts)}")
     return _files_below(top, files), top, steps / design.ii if steps and design.ii > 1 else steps
