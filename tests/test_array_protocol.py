@@ -382,6 +382,35 @@ def test_cost_dropped_at_a_full_fifo_is_flagged(monkeypatch):
     assert error_names(ERR_LOST | ERR_OVERFLOW) == "ERR_OVERFLOW, ERR_LOST"
 
 
+def test_cost_of_a_rollout_past_n_is_flagged(monkeypatch):
+    """A cost whose rollout index is not below N sets ERR_INDEX: an arbiter that numbers its P = 2
+    pipelines as if there were 3 gives rollout (local 1, pipeline 1) the index 1 * 3 + 1 = 4 = N."""
+    import hw.rollout.array as array_module
+    from hw.rollout import ERR_INDEX, error_names
+    from hw.rollout.arbiter import CostArbiter
+
+    class MisnumberingArbiter(CostArbiter):
+        def __init__(self, pipelines, *args):
+            super().__init__(pipelines, *args)
+            self.pipelines = pipelines + 1
+    monkeypatch.setattr(array_module, "CostArbiter", MisnumberingArbiter)
+    small = Bench(MODEL, CFG)
+    x0, p = problem(MODEL, 14)
+    u = inputs(MODEL, CFG, NMAX, 14)
+    seen = {}
+
+    async def script(host):
+        await host.load(x0, u, p)
+        await host.cycle(start=1)
+        await host.wait_done()
+        seen["error"], seen["indices"] = host.get("error"), sorted(i for i, _ in host.transfers)
+        await host.announce(NMAX)
+        seen["cleared"] = host.get("error")
+    small.run(script)
+    assert seen["error"] == ERR_INDEX, error_names(seen["error"])
+    assert seen["indices"] == [0, 1, 3, 4] and seen["cleared"] == 0
+
+
 def test_input_beats_layout():
     """Beat i * S + s, word k * nu + c is u[i, k * S + s, c] (built here by loops); with S = 1 or
     K = 1 the beats, concatenated, are u's words in order; a horizon S does not divide is named."""

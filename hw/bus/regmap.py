@@ -32,7 +32,7 @@ from hw.layout import HostLayout
 __all__ = ["Field", "Register", "RegisterMap", "MAGIC", "VERSION", "AXIL_ADDR_BITS",
            "CTRL_START", "CTRL_SOFT_RESET", "CTRL_IRQ_EN",
            "STATUS_BUSY", "STATUS_DONE", "STATUS_ERR_START", "STATUS_ERR_OVERFLOW", "STATUS_ERR_BUSY",
-           "STATUS_ERR_TLAST", "STATUS_ERR_LOST", "STATUS_ERROR_SHIFT"]
+           "STATUS_ERR_TLAST", "STATUS_ERR_LOST", "STATUS_ERR_INDEX", "STATUS_ERROR_SHIFT"]
 
 MAGIC = 0x4D505049          # ASCII "MPPI"
 VERSION = 0x0001_0000        # major.minor in the upper / lower 16 bits
@@ -43,7 +43,7 @@ AVERAGING_BASE = 0x340       # AVG_ENABLE, AVG_MODE, AVG_TEMPERATURE (on-chip av
 CTRL_START, CTRL_SOFT_RESET, CTRL_IRQ_EN = 1 << 0, 1 << 1, 1 << 2
 STATUS_BUSY, STATUS_DONE = 1 << 0, 1 << 1
 STATUS_ERR_START, STATUS_ERR_OVERFLOW, STATUS_ERR_BUSY, STATUS_ERR_TLAST = 1 << 4, 1 << 5, 1 << 6, 1 << 7
-STATUS_ERR_LOST = 1 << 8
+STATUS_ERR_LOST, STATUS_ERR_INDEX = 1 << 8, 1 << 9
 #: STATUS above this bit holds only error flags (ERR_START first): what a host reports as its errors.
 STATUS_ERROR_SHIFT = STATUS_ERR_START.bit_length() - 1
 
@@ -133,7 +133,9 @@ class RegisterMap:
                 Field("ERR_TLAST", 7, 1, "w1c", "sticky: s_axis_u TLAST not on exactly the batch's last beat "
                                                 "(also cleared by writing N)"),
                 Field("ERR_LOST", 8, 1, "ro", "array: a cost dropped at a full FIFO inside a pipeline (cleared by "
-                                              "writing N; the FIFOs hold a whole batch, so it stays 0)"))),
+                                              "writing N; the FIFOs hold a whole batch, so it stays 0)"),
+                Field("ERR_INDEX", 9, 1, "ro", "array: a cost of a rollout index >= N (cleared by writing N; the "
+                                               "scheduler feeds only rollouts below N, so it stays 0)"))),
             Register("N", 0x048, "rw", f"batch size 1..{cfg.max_rollouts}; writing it announces a batch "
                      "(clears DONE and errors, rewinds the input count); other values answer SLVERR",
                      busy_locked=True),

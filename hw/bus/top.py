@@ -31,7 +31,7 @@ from amaranth.lib.wiring import In, Out
 
 from .axil import DECERR, OKAY, SLVERR, AxiLiteSlave, axil_members
 from .regmap import (AXIL_ADDR_BITS, CTRL_IRQ_EN, CTRL_SOFT_RESET, CTRL_START, STATUS_BUSY, STATUS_DONE,
-                     STATUS_ERR_LOST, STATUS_ERR_START, STATUS_ERR_TLAST)
+                     STATUS_ERR_INDEX, STATUS_ERR_LOST, STATUS_ERR_START, STATUS_ERR_TLAST)
 
 __all__ = ["AxiTop", "COST_BEAT_BITS"]
 
@@ -159,7 +159,8 @@ class AxiTop(wiring.Component):
         # Reads.
         at = lambda mask, value: value << (mask.bit_length() - 1)           # a field at its mask's lsb
         status = (at(STATUS_BUSY, busy) | at(STATUS_DONE, done) | at(STATUS_ERR_START, arr.error[:3])
-                  | at(STATUS_ERR_TLAST, err_tlast) | at(STATUS_ERR_LOST, arr.error[3]))
+                  | at(STATUS_ERR_TLAST, err_tlast) | at(STATUS_ERR_LOST, arr.error[3])
+                  | at(STATUS_ERR_INDEX, arr.error[4]))
         values = {"CTRL": irq_en << 2, "STATUS": status, "N": n, "U_COUNT": u_count, "COST_COUNT": cost_count}
         values.update({f"X0_{k}": x0[k] for k in range(nx)})
         values.update({f"PARAMS_{k}": p[k] for k in range(n_p)})

@@ -6,8 +6,8 @@ interfaces in :mod:`.interfaces`; :mod:`.assemble` builds the tree, :mod:`.emit`
 """
 
 from .emit import ArrayDesign, build_array, write_array
-from .array import RolloutArray, ERR_START, ERR_OVERFLOW, ERR_BUSY, ERR_LOST, error_names
+from .array import RolloutArray, ERR_START, ERR_OVERFLOW, ERR_BUSY, ERR_LOST, ERR_INDEX, error_names
 from .assemble import assemble_array
 
 __all__ = ["ArrayDesign", "build_array", "write_array", "assemble_array", "RolloutArray", "ERR_START",
-           "ERR_OVERFLOW", "ERR_BUSY", "ERR_LOST", "error_names"]
+           "ERR_OVERFLOW", "ERR_BUSY", "ERR_LOST", "ERR_INDEX", "error_names"]

@@ -21,6 +21,9 @@ Host protocol (all on the rising clock edge, ``sync`` domain):
    (``ERR_BUSY``). A beat in the cycle N is written is dropped (``ERR_OVERFLOW``). A cost or slot
    dropped at a full FIFO inside a pipeline sets error bit 3 (``ERR_LOST``): the FIFOs hold a
    whole batch, so it never happens in a design built here, and nothing is lost unseen if it does.
+   A cost whose rollout index is not below the batch's N sets error bit 4 (``ERR_INDEX``; it is
+   passed on, but not stored in the averaging unit, where it would overwrite another rollout's):
+   the scheduler feeds only rollouts below N, so this too is a guard, not an expected event.
    Error bits are sticky until N is written; :data:`ERROR_NAMES` names them.
 
 On-chip sampling (``cfg.sampling == "onchip"``): after N come the sampling registers (seed, batch,
@@ -76,12 +79,14 @@ from hw.layout import CFG_ADDR_BITS, RESULT_SCALARS, HostLayout
 from .regfile import RegisterFile
 from .scheduler import Scheduler
 
-__all__ = ["RolloutArray", "output_layout", "check_widths", "ERR_START", "ERR_OVERFLOW", "ERR_BUSY", "ERR_LOST", "ERROR_NAMES", "error_names",
+__all__ = ["RolloutArray", "output_layout", "check_widths", "ERR_START", "ERR_OVERFLOW", "ERR_BUSY", "ERR_LOST", "ERR_INDEX",
+           "ERROR_NAMES", "error_names",
            "INDEX_BITS", "CFG_ADDR_BITS"]
 
-ERR_START, ERR_OVERFLOW, ERR_BUSY, ERR_LOST = 1, 2, 4, 8
+ERR_START, ERR_OVERFLOW, ERR_BUSY, ERR_LOST, ERR_INDEX = 1, 2, 4, 8, 16
 #: The error bits of the ``error`` port, by mask (the same bits in every host's report).
-ERROR_NAMES = {ERR_START: "ERR_START", ERR_OVERFLOW: "ERR_OVERFLOW", ERR_BUSY: "ERR_BUSY", ERR_LOST: "ERR_LOST"}
+ERROR_NAMES = {ERR_START: "ERR_START", ERR_OVERFLOW: "ERR_OVERFLOW", ERR_BUSY: "ERR_BUSY", ERR_LOST: "ERR_LOST",
+               ERR_INDEX: "ERR_INDEX"}
 
 
 def error_names(flags):
@@ -170,7 +175,9 @@ class RolloutArray(wiring.Component):
         with m.If(regs.announce):
             m.d.sync += done.eq(0)
         lost = Cat(pipe.lost for pipe in self._pipes).any()
-        events = Cat(refused_start, loader.overflow, regs.refused | loader.refused, lost)   # ERR_START .. ERR_LOST
+        stray = Signal()                              # a cost of a rollout index >= N leaves the arbiter
+        m.d.comb += stray.eq(arbiter.o_cost.valid & arbiter.o_cost.ready & (arbiter.o_cost.payload.index >= regs.n))
+        events = Cat(refused_start, loader.overflow, regs.refused | loader.refused, lost, stray)   # ERR_START ..
         m.d.sync += error.eq(Mux(regs.announce, 0, error) | events)
 
         # Host ports to the parts.
@@ -212,7 +219,8 @@ class RolloutArray(wiring.Component):
         with m.If(go):
             m.d.sync += avg_on.eq(regs.averaging[0][0])
         words = regs.sampling.as_value()
-        m.d.comb += [avg.cost_we.eq(avg_on & costs.valid), avg.cost_idx.eq(costs.payload.index),
+        m.d.comb += [avg.cost_we.eq(avg_on & costs.valid & (costs.payload.index < regs.n)),
+                     avg.cost_idx.eq(costs.payload.index),
                      avg.cost_j.eq(costs.payload.cost), avg.start.eq(avg_on & arbiter.last),
                      avg.n.eq(regs.n), avg.mode.eq(regs.averaging[1]), avg.temperature.eq(regs.averaging[2]),
                      avg.key.eq(words[:64]), avg.sp.eq(words[64:]), avg.nominal.eq(nominal)]
