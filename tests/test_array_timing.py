@@ -17,6 +17,7 @@ from hw.config import ArrayConfig, Fold
 from hw.kernel.sampling import sampling_register_names
 from hw.mppi.weights import check_weighting
 from hw.rollout.assemble import array_timing
+from hw.synth.implement import iteration_figures
 from test_array_protocol import MODEL, Bench, bits, problem, rollout_beats
 
 FOLD = Fold(addsub=4, mul=4, cmp=1)
@@ -42,7 +43,7 @@ def test_onchip_timing_is_the_simulated_arrays(fold, averaging):
     seen = []
 
     async def script(host):
-        for n, idle in ((1, 0), (3, 1), (4, 2)):
+        for n in (1, 3, 4):
             x0, p = problem(MODEL, n)
             nominal = np.full((cfg.horizon, MODEL.nu), 0.25, dtype=np.float32)
             await host.announce(n)
@@ -54,7 +55,7 @@ def test_onchip_timing_is_the_simulated_arrays(fold, averaging):
                     await host.write(layout.averaging_addr + k, word)
             for beat in rollout_beats(nominal, cfg):
                 await host.cycle(beat=beat)
-            for _ in range(idle):
+            while (host.ticks + 2) % timing.align:        # start where the phase makes it wait longest
                 await host.cycle()
             mark, start = len(host.transfers), host.ticks + 1
             await host.cycle(start=1)
@@ -76,9 +77,9 @@ def test_onchip_timing_is_the_simulated_arrays(fold, averaging):
     settled = timing.settle_cycles            # the figures' most; the S beats after the last write let them settle
     assert cfg.stage_size >= settled
     for n, wait, last, done, words in seen:
-        assert last == timing.batch_cycles(n, wait) - settled, (n, wait, last)
+        assert wait == timing.align - 1
+        assert last == iteration_figures(cfg, None, n)[f"cycles_per_batch_n{n}"] - settled, (n, last)
         if averaging == "onchip":
-            finite = words[layout.result_word("finite")]
-            assert finite == n                                      # every cost finite: the unit's full passes
-            assert done == timing.drain_cycles(n, wait) - settled + averager.cycles(n) + layout.result_words + 1, \
-                (n, wait, done)
+            assert words[layout.result_word("finite")] == n            # every cost finite: the unit's full passes
+            assert done == timing.drain_cycles(n) - settled + averager.cycles(n) + layout.result_words + 1, (n, done)
+            assert done == bench.built.mppi_cycles(n).total - settled + 1

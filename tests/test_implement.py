@@ -109,18 +109,17 @@ def test_router_and_placer_choices_reach_nextpnr_and_keep_default_commands():
 
 
 def test_iteration_figures_of_an_array():
-    """cycles_per_batch_n200 is the static schedule's count (checked against amaranth.sim in
-    tests/test_array_protocol.py) at its largest alignment wait; the iteration time is it at fmax."""
-    from hw.rollout.assemble import array_timing
+    """cycles_per_batch_n<N> is checked against amaranth.sim of every kind of array in
+    tests/test_array_timing.py; here: the iteration time is those cycles at fmax, a batch more
+    takes longer, and there are no figures without a clock or when NMAX < N."""
     cfg = ArrayConfig(horizon=25, stage_size=25, fold=Fold(addsub=4, mul=4, cmp=1))
     figures = impl.iteration_figures(cfg, 100.0)
-    timing = array_timing(cfg)
-    assert timing.align == 42                            # the terminal's II (2 x 21), the longest wait
-    cycles = timing.batch_cycles(200, wait=timing.align - 1)
-    assert figures == {"cycles_per_batch_n200": cycles, "iteration_ms_n200": round(cycles / 1e5, 4), "ii": 21}
+    cycles = figures["cycles_per_batch_n200"]
+    assert figures["iteration_ms_n200"] == round(cycles / (100.0 * 1e3), 4)
+    assert impl.iteration_figures(cfg, 100.0, n=199)["cycles_per_batch_n199"] < cycles
+    assert figures["ii"] > 1 and impl.iteration_figures(ArrayConfig(), None)["ii"] == 1
     assert impl.iteration_figures(ArrayConfig(max_rollouts=64), 100.0)["cycles_per_batch_n200"] is None
-    spatial = impl.iteration_figures(ArrayConfig(), None)
-    assert spatial["ii"] == 1 and spatial["iteration_ms_n200"] is None
+    assert impl.iteration_figures(ArrayConfig(), None)["iteration_ms_n200"] is None
 
 
 def test_fit_check_ooc_wrapper_and_log_reading():
