@@ -148,3 +148,24 @@ def test_xcup_clock_estimate():
     est = clock_estimate({"logic_levels": 15, "pipelines": 2, "stages": 5}, "array")
     assert est["rollout_steps_per_cycle"] == 10 and est["rollout_steps_per_s"] == est["fmax_est_mhz"] * 1e7
     assert clock_estimate({"logic_levels": 15}, "core")["rollout_steps_per_s"] is None
+
+
+def test_ooc_port_parse_is_the_components_signature():
+    """The out-of-context wrapper takes its ports from a text parse of the emitted Verilog
+    (:func:`hw.synth.implement.verilog_ports`); on real Amaranth output, a register file (arrays and
+    structs in its signature) and a float core, the parse is the component's own signature,
+    flattened as Amaranth names top-level ports (the path joined by "__"), plus clk and rst."""
+    from amaranth.hdl import Value
+    from amaranth.lib.wiring import In
+
+    from hw.emit import to_verilog
+    from hw.fp import make_core
+    from hw.layout import HostLayout
+    from hw.rollout.regfile import RegisterFile
+    shape = ArrayConfig(horizon=2, stage_size=1, max_rollouts=4, model="double_integrator", sampling="onchip",
+                        averaging="onchip")
+    for component, name in ((RegisterFile(HostLayout.of(shape, 2, 1, 5), 2), "regs"), (make_core("add", 2), "add")):
+        expected = {("input" if member.flow == In else "output", len(Value.cast(value)), "__".join(map(str, path)))
+                    for path, member, value in component.signature.flatten(component)}
+        parsed = impl.verilog_ports(to_verilog(component, name), name)
+        assert len(parsed) == len(set(parsed)) and set(parsed) == expected | {("input", 1, "clk"), ("input", 1, "rst")}

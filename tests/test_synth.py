@@ -216,3 +216,42 @@ def test_zero_memory_init_dropped_for_yosys_only():
     import difflib
     removed = [line[1:].strip() for line in difflib.ndiff(text.splitlines(), kept.splitlines()) if line[:2] in ("- ", "+ ")]
     assert removed == ["initial begin", *(f"zeros[{k}] = 2'h0;" for k in range(64)), "end"]
+
+
+def test_zero_memory_init_dropped_from_real_output():
+    """:func:`hw.synth.flow.drop_zero_memory_init` rewrites Amaranth's Verilog as Yosys writes it: on a
+    real memory's output the zero ``initial`` block goes and nothing else changes; a memory with a
+    non-zero word keeps its block. A change in the emitted form fails here."""
+    from amaranth.hdl import Module
+    from amaranth.lib import wiring
+    from amaranth.lib.memory import Memory
+    from amaranth.lib.wiring import In, Out
+
+    from hw.emit import to_verilog
+    from hw.synth.flow import drop_zero_memory_init
+
+    class Table(wiring.Component):
+        addr: In(4)
+        data: Out(8)
+
+        def __init__(self, init):
+            self._init = init
+            super().__init__()
+
+        def elaborate(self, platform):
+            m = Module()
+            m.submodules.mem = mem = Memory(shape=8, depth=16, init=self._init)
+            read, write = mem.read_port(), mem.write_port()
+            m.d.comb += [read.addr.eq(self.addr), self.data.eq(read.data), write.addr.eq(self.addr),
+                         write.data.eq(self.addr), write.en.eq(1)]
+            return m
+
+    zero = to_verilog(Table([]), "table")
+    dropped = drop_zero_memory_init(zero)
+    lines = zero.splitlines()
+    first = lines.index("  initial begin")
+    block = lines[first:first + 18]                     # initial begin, the 16 words, end
+    assert block[-1] == "  end" and all(line.strip() == f"mem[{k}] = 8'h00;" for k, line in enumerate(block[1:-1]))
+    assert dropped.splitlines() == lines[:first] + lines[first + 18:]
+    ones = to_verilog(Table([1] * 16), "table")
+    assert drop_zero_memory_init(ones) == ones and "initial" in ones

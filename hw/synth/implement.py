@@ -33,7 +33,7 @@ from . import cache, ecp5
 from .flow import SynthUnit, netlist_path, synthesize
 from .nextpnr import NextpnrError, check_placer, check_router, nextpnr_command, nextpnr_version, read_report, run_nextpnr
 
-__all__ = ["UNITS", "DEFAULT_FREQ_MHZ", "IMPLEMENT_DIR", "check_request", "unit_verilog", "ooc_wrapper",
+__all__ = ["UNITS", "DEFAULT_FREQ_MHZ", "IMPLEMENT_DIR", "check_request", "unit_verilog", "ooc_wrapper", "verilog_ports",
            "implement_design", "implement"]
 
 #: What can be implemented (``--core``, or ``--unit`` for the others).
@@ -126,18 +126,29 @@ def unit_verilog(unit, out_dir, op=None, latency=None, pipelines=1, horizon=25, 
     return _files_below(top, files), top, steps / design.ii if steps and design.ii > 1 else steps
 
 
-def ooc_wrapper(text, top, wrapper):
-    """Verilog of module ``wrapper``: ``top`` (whose Verilog is ``text``) with a register on every port.
+def verilog_ports(text, top):
+    """``[(direction, width, name), ...]`` of module ``top`` in ``text`` (Yosys ``write_verilog``
+    output, as Amaranth emits it: one ``input`` / ``output`` declaration per port), in order.
 
-    Every input but ``clk`` goes through a register ``ooc_in_<port>``, every output comes from a
-    register ``ooc_out_<port>``, all on ``clk`` (the wrapper's, passed to ``top`` when it has one).
-    """
+    A text parse, since the Verilog is all :func:`implement_design` gets;
+    tests/test_implement.py checks it against the component's own signature, so a change in the
+    emitted form fails there rather than here."""
     body = re.search(rf"^module\s+\\?{re.escape(top)}\s*\(.*?^endmodule", text, re.M | re.S)
     if body is None:
         raise RuntimeError(f"module {top} not found in its Verilog")
     ports = [(d, int(hi) - int(lo) + 1 if hi else 1, name.lstrip("\\")) for d, hi, lo, name in _PORT.findall(body.group(0))]
     if not ports:
         raise RuntimeError(f"module {top}: no port declarations found")
+    return ports
+
+
+def ooc_wrapper(text, top, wrapper):
+    """Verilog of module ``wrapper``: ``top`` (whose Verilog is ``text``) with a register on every port.
+
+    Every input but ``clk`` goes through a register ``ooc_in_<port>``, every output comes from a
+    register ``ooc_out_<port>``, all on ``clk`` (the wrapper's, passed to ``top`` when it has one).
+    """
+    ports = verilog_ports(text, top)
     has_clk = any(name == "clk" for _, _, name in ports)
     lines = [f"module {wrapper}(clk, {', '.join(n for _, _, n in ports if n != 'clk')});", "  input clk;"]
     conns = [".clk(clk)"] if has_clk else []
