@@ -194,10 +194,10 @@ class RTLEngine(EngineBase):
             raise ValueError(f"{self.design.top} takes its inputs from the host: build it with "
                              "ArrayConfig(sampling='onchip') for costs_sampled")
         x0, nominal, words, p, n = self.check_sampled_batch(x0, nominal, sp, params, n)
-        reply = self.run_batch(x0, nominal[None], params, n=n, writes=self._sampling_writes(words, avg_enable=0))
+        reply = self.run_batch(x0, nominal[None], params, n=n, writes=self.sampling_writes(words, avg_enable=0))
         return self._costs(reply, n)
 
-    def _sampling_writes(self, words, avg_enable, mode=0, temperature=0):
+    def sampling_writes(self, words, avg_enable, mode=0, temperature=0):
         """(address, uint32) register writes of the sampling words, then (on an averaging array) the
         averaging registers AVG_ENABLE, AVG_MODE, AVG_TEMPERATURE; AXI byte offsets with ``bus="axi"``."""
         regmap, layout = self.design.regmap, self.design.layout
@@ -224,7 +224,7 @@ class RTLEngine(EngineBase):
                              "ArrayConfig(averaging='onchip') for mppi_step")
         mode, temperature = check_weighting(weighting, h, lam)
         x0, nominal, words, p, n = self.check_sampled_batch(x0, nominal, sp, params, n)
-        writes = self._sampling_writes(words, 1, int(np.float32(mode).view(np.uint32)),
+        writes = self.sampling_writes(words, 1, int(np.float32(mode).view(np.uint32)),
                                        int(np.float32(temperature).view(np.uint32)))
         layout = self.design.layout
         count = layout.result_words

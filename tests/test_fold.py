@@ -98,10 +98,10 @@ def test_storage_is_per_reader(units):
                 if late > 0:
                     key = (a, s.unit[node.index])
                     expected[key] = max(expected.get(key, 0), -(-late // s.ii))
-    assert {k: d for k, d in dp._depth.items() if k[1] != "out" and k[1][0] != "logic"} == expected
-    for (kind, u, _), (sources, _) in dp._ports.items():
+    assert {k: d for k, d in dp.chains.items() if k[1] != "out" and k[1][0] != "logic"} == expected
+    for (kind, u, _), (sources, _) in dp.operand_ports.items():
         for key, j in sources:
-            assert j < 0 or (key[1] == (kind, u) and dp._owner[key] == (kind, u) and j < dp._depth[key])
+            assert j < 0 or (key[1] == (kind, u) and dp.chain_owners[key] == (kind, u) and j < dp.chains[key])
 
 
 def _rtlil_cells(text):
@@ -137,7 +137,7 @@ def test_multiplexer_lanes_have_their_own_enables():
                 hi, lo = map(int, re.search(r"\[(\d+):(\d+)\]$", conn["A"]).groups())
                 assert (hi - lo + 1, lo % 32) == (32 // MUX_LANES, 8 * lane), (conn["A"], lane)
             gated += 1
-    muxes = {(kind, u, k): len(srcs) for (kind, u, k), (srcs, _) in dp._ports.items() if len(srcs) > 1}
+    muxes = {(kind, u, k): len(srcs) for (kind, u, k), (srcs, _) in dp.operand_ports.items() if len(srcs) > 1}
     assert gated == MUX_LANES * sum(muxes.values()) and MUX_LANES == 4
     for kind, u in {(kind, u) for kind, u, _ in muxes}:      # a phase ring per unit and lane
         for lane in range(MUX_LANES):

@@ -239,7 +239,7 @@ def test_native_driver_replies_as_the_cocotb_bridge(onchip_engines, record_prope
     assert [results[0].j_min, results[0].weight_sum, results[0].finite] == \
         [results[1].j_min, results[1].weight_sum, results[1].finite]
     with open_engine("verilator", SHAPE_A) as fresh:          # a batch cut short leaves its array busy
-        reply = fresh.run_batch(X0, NOMINAL[None], PARAMS, n=16, writes=fresh._sampling_writes(sp.words(), 0),
+        reply = fresh.run_batch(X0, NOMINAL[None], PARAMS, n=16, writes=fresh.sampling_writes(sp.words(), 0),
                                 cycle_limit=5)
     assert reply["error_message"].startswith("array not done 5 cycles after start") and reply["cycles"] == 6
     for kwargs, message in [({"driver": "python"}, "Unknown driver 'python'"),

@@ -104,6 +104,12 @@ class FoldedDatapath(wiring.Component):
         plus the ``sub`` flags' ``ii`` rows.
     units_used : dict kind -> units the schedule uses (a unit it never uses is not built).
     storage_bits : int, register bits holding live values (the valid line not included).
+    chains : dict (producer node, reader) -> entries of the register chain that keeps that value
+        for that reader (reader: a unit ``(kind, u)``, ``("logic", node)`` or ``"out"``).
+    chain_owners : dict (producer node, reader) -> the unit whose phase enables that chain.
+    operand_ports : dict (kind, unit, operand) -> (source keys, source index per phase or ``None``):
+        what each operand multiplexer selects among (a live value ``(node, -1)``, or entry j of a
+        chain ``((node, reader), j)``).
     schedule : :class:`~hw.dataflow.modulo.ModuloSchedule`.
     static_settle_cycles : 0; static inputs must stay constant while any set is in flight.
     """
@@ -119,16 +125,16 @@ class FoldedDatapath(wiring.Component):
         self.ii, self.ii_bound, self.latency, self.interleave = s.ii, s.ii_bound, s.latency, s.interleave
         self.static_settle_cycles = 0
         self._reads = self._plan_reads()
-        self._depth = self._plan_storage()
-        self._ports = self._plan_ports()
-        self._owner = self._plan_owners()
+        self.chains = self._plan_storage()
+        self.operand_ports = self._plan_ports()
+        self.chain_owners = self._plan_owners()
         width = lambda i: 1 if graph.nodes[i].is_bool else 32
-        self.storage_bits = sum(d * width(i) for (i, _), d in self._depth.items())
-        self.mux_bits = sum(32 * len(srcs) for srcs, _ in self._ports.values() if len(srcs) > 1)
+        self.storage_bits = sum(d * width(i) for (i, _), d in self.chains.items())
+        self.mux_bits = sum(32 * len(srcs) for srcs, _ in self.operand_ports.values() if len(srcs) > 1)
         used = set(u for u in s.unit if u is not None)
         self.units_used = {kind: sum(1 for k, _ in used if k == kind) for kind in UNIT_KINDS}
         cmp_ops = len(self._cmp_ops())
-        self.select_bits = (MUX_LANES * sum(len(srcs) for srcs, _ in self._ports.values() if len(srcs) > 1)
+        self.select_bits = (MUX_LANES * sum(len(srcs) for srcs, _ in self.operand_ports.values() if len(srcs) > 1)
                             + s.ii * self.units_used["addsub"]                     # the sub flag
                             + self.units_used["cmp"] * (cmp_ops if cmp_ops > 1 else 0))
         self.nan_guarded_outputs = nan_guarded_outputs(graph)
@@ -195,7 +201,7 @@ class FoldedDatapath(wiring.Component):
         chain, its enable and the multiplexer it feeds sit together; for a logic op or the outputs
         the producing unit (``None``: an input, read by no unit)."""
         return {key: reader if reader != "out" and reader[0] != "logic" else self.schedule.unit[producer]
-                for key in self._depth for producer, reader in [key]}
+                for key in self.chains for producer, reader in [key]}
 
     def _cmp_ops(self):
         return [op for op in UNIT_KINDS["cmp"] if op in self.graph.op_counts()]
@@ -270,7 +276,7 @@ class FoldedDatapath(wiring.Component):
                 m.d.comb += target[k * step:(k + 1) * step].eq(reduce(operator.or_, terms))
 
         readers = {}
-        for producer, reader in self._depth:
+        for producer, reader in self.chains:
             readers.setdefault(producer, []).append(reader)
 
         def reader_name(reader):
@@ -284,8 +290,8 @@ class FoldedDatapath(wiring.Component):
             lanes') were the most congested nets router2 left."""
             for reader in readers.get(i, ()):
                 key, tag = (i, reader), f"n{i}_{reader_name(reader)}"
-                regs = [Signal(len(live[i]), name=f"{tag}_s{j}", reset_less=True) for j in range(self._depth[key])]
-                with m.If(on_phases(f"{tag}_we", [s.ready[i] % ii], self._owner[key], "w")):
+                regs = [Signal(len(live[i]), name=f"{tag}_s{j}", reset_less=True) for j in range(self.chains[key])]
+                with m.If(on_phases(f"{tag}_we", [s.ready[i] % ii], self.chain_owners[key], "w")):
                     m.d.sync += [dst.eq(src) for dst, src in zip(regs, [live[i]] + regs[:-1])]
                 chains[key] = regs
 
@@ -302,7 +308,7 @@ class FoldedDatapath(wiring.Component):
 
         used = set(unit for unit in s.unit if unit is not None)
         units = {}
-        for (kind, u, k), (srcs, rows) in self._ports.items():
+        for (kind, u, k), (srcs, rows) in self.operand_ports.items():
             operand = Signal(32, name=f"{kind}{u}_{'ab'[k]}")
             units.setdefault((kind, u), []).append(operand)
         for group, indices in self.graph.inputs.items():
@@ -363,7 +369,7 @@ class FoldedDatapath(wiring.Component):
                     domain = m.d.sync if at is not None and INT_LATENCY.get(node.op) else m.d.comb
                     domain += live[i].eq(logic_value(node, args))
             store(i)
-        for (kind, u, k), (srcs, rows) in self._ports.items():   # operand multiplexers
+        for (kind, u, k), (srcs, rows) in self.operand_ports.items():   # operand multiplexers
             operand = units[kind, u][k]
             values = [live[n] if j < 0 else chains[n][j] for n, j in srcs]
             if len(values) == 1:
