@@ -41,9 +41,12 @@ def test_core_synthesis_cache_cli_and_bench(tmp_path, monkeypatch, capsys):
     assert 1 <= first["logic_levels"] <= first["longest_path"]["cells"]
     assert 0 < first["lut_pct"] < 0.1 and first["timings_s"]["yosys"] > 0
 
-    start = time.monotonic()
-    second = synth_core("lt", 1, cache_dir=cache_dir, verilog_dir=verilog_dir)
-    assert time.monotonic() - start < 5 and second["cached"]
+    def no_yosys(*args, **kwargs):
+        raise AssertionError("a cached unit ran Yosys")
+    with monkeypatch.context() as patch:
+        patch.setattr("hw.synth.flow.run_yosys", no_yosys)
+        second = synth_core("lt", 1, cache_dir=cache_dir, verilog_dir=verilog_dir)
+    assert second["cached"]
     assert {k: second[k] for k in KEYS} == {k: first[k] for k in KEYS}
 
     from host.cli import main
