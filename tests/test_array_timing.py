@@ -3,7 +3,10 @@
 ``array_timing(cfg)`` (schedules only, what ``implement`` and ``synth`` report) must be the cycles the
 built array takes: spatial or folded, host or on-chip sampling (the sampler is part of the rollout
 datapath), host or on-chip averaging. Host-sampled arrays are timed cost by cost in
-tests/test_array_protocol.py (``test_schedule_cycles_formula_*``); here the on-chip kinds, on the
+tests/test_array_protocol.py (``test_schedule_cycles_formula_*``), and ``mppi_cycles`` of a spatial
+and a folded averaging array on Verilator in tests/test_onchip_averaging.py; here the on-chip
+sampling arrays, spatial and folded, and a folded one with averaging (the unit changes nothing
+before the last cost, and a spatial unit costs 30 s of amaranth.sim more than it checks), on the
 double integrator, P = 2, H = 2, S = 2, NMAX = 4: the cycle the last cost leaves a terminal
 stage is :meth:`~hw.rollout.timing.ArrayTiming.batch_cycles` at the alignment wait the phase
 predicts (less the settling wait the figure allows for, as the parameters have settled), and with on-chip averaging ``done`` rises exactly at the drain, the unit's passes
@@ -21,7 +24,7 @@ from hw.synth.implement import iteration_figures
 from test_array_protocol import MODEL, Bench, bits, problem, rollout_beats
 
 FOLD = Fold(addsub=4, mul=4, cmp=1)
-KINDS = [(fold, averaging) for fold in (None, FOLD) for averaging in ("host", "onchip")]
+KINDS = [(None, "host"), (FOLD, "host"), (FOLD, "onchip")]
 
 
 def sampling_words(nu, seed):

@@ -11,7 +11,9 @@ assert np.finfo(np.float32).smallest_subnormal != 0
 assert_no_flush_to_zero()
 
 MODELS = {"quadrotor": Quadrotor(), "double_integrator": DoubleIntegrator()}
-COUNTS = {("quadrotor", "verilator"): 10_000, ("quadrotor", "icarus"): 1_000,
+# 2,000 quadrotor vectors on Verilator: each row reaches every core of the datapath, whose cores
+# alone get 2e5 pairs per op and a 1e8 soak (tests/test_fp.py, bench/soak.py); 10,000 took 1.8 s more.
+COUNTS = {("quadrotor", "verilator"): 2_000, ("quadrotor", "icarus"): 1_000,
           ("double_integrator", "verilator"): 2_000, ("double_integrator", "icarus"): 500}
 
 

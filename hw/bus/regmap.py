@@ -88,9 +88,6 @@ class RegisterMap:
 
     def __init__(self, cfg, nx, nu, n_params):
         self.cfg, self.nx, self.nu, self.n_params = cfg, nx, nu, n_params
-        #: The shape's :class:`hw.layout.HostLayout`: input beats, result words, the array's
-        #: own register addresses (the AXI top writes them through).
-        self.layout = layout = HostLayout.of(cfg, nx, nu, n_params)
         if 4 * nx > PARAMS_BASE - X0_BASE:
             raise ValueError(f"x0 of {nx} words does not fit the {(PARAMS_BASE - X0_BASE) // 4}-word x0 window")
         self.onchip = cfg.sampling == "onchip"
@@ -98,6 +95,9 @@ class RegisterMap:
         if PARAMS_BASE + 4 * n_params > params_end:
             raise ValueError(f"params of {n_params} words do not fit the "
                              f"{(params_end - PARAMS_BASE) // 4}-word params window")
+        #: The shape's :class:`hw.layout.HostLayout`: input beats, result words, the array's
+        #: own register addresses (the AXI top writes them through).
+        self.layout = layout = HostLayout.of(cfg, nx, nu, n_params)
         self.sampling_names = [n.replace("[", "_").replace("]", "").upper() for n in layout.sampling_names]
         if AVERAGING_BASE < SAMPLING_BASE + 4 * len(self.sampling_names):
             raise ValueError(f"{len(self.sampling_names)} sampling words do not fit below the averaging "
