@@ -93,6 +93,10 @@ class Flight:
         (zeros without it; see :mod:`host.mppi.integral`).
     references_m : (K, 3) the reference position written into the cost parameters at t_k: the target,
         or a detour waypoint of the guide (:mod:`host.mppi.guide`), plus the integral offset.
+    disturbance_m_s2 : (K, 3) the disturbance observer's estimate at t_k (zeros without it;
+        :mod:`host.mppi.disturbance`).   missing_m_s2 : (K, 3) what it estimates: the acceleration the
+        controller's model missed over the period from t_k (the plant's force over its mass, and the
+        thrust the wrong mass and thrust constant turn into, from the state at t_k).
     """
 
     t_s: np.ndarray
@@ -110,6 +114,8 @@ class Flight:
     vehicle: QuadrotorParams = DEFAULT_VEHICLE
     reference_offsets_m: np.ndarray = None
     references_m: np.ndarray = None
+    disturbance_m_s2: np.ndarray = None
+    missing_m_s2: np.ndarray = None
 
 
 def engine_vehicle(engine, vehicle=None):
@@ -143,6 +149,7 @@ def fly(scenario, engine, vehicle=None, progress=True, label=None):
     base_params = scenario.cost_params(vehicle)
     controller = MPPIController(engine, base_params, scenario.mppi_config(), vehicle)
     integrator = scenario.reference_integrator()
+    observer = scenario.disturbance_observer(vehicle)
     guide = scenario.obstacle is not None and scenario["guide.clearance_m"] > 0
     plant = Plant(vehicle, scenario.plant_config())
     period = plant.substeps(scenario["timing.control_period_s"])
@@ -154,17 +161,21 @@ def fly(scenario, engine, vehicle=None, progress=True, label=None):
     initial_command = active.copy()
     pending = []                                     # (activation sub-step, command), in order
     states, commands, j_stats, nonfinite, ess, offsets, references = [x], [], [], [], [], [], []
+    estimates, missing = [], []
     fine = [list(x[0:3])]
     start = time.perf_counter()
     bar = tqdm(total=steps, desc=label or scenario.name, unit="step", disable=not progress, leave=False)
     for k in range(steps):
         measured = plant.measure(x)                                    # the state as measured
+        estimates.append(observer.update(measured))
         reference = integrator.update(measured[0:3])
         if guide:
             reference = detour_reference(measured[0:3], scenario["target"], base_params.box_lo, base_params.box_hi,
                                          scenario["guide.clearance_m"]) + integrator.offset
-        if integrator.gain > 0 or guide:
-            controller.cost_params = base_params.with_target(reference)
+        params = base_params.with_target(reference) if integrator.gain > 0 or guide else base_params
+        if observer.gain > 0:
+            params = params.with_disturbance(observer.dv_ext(vehicle.dt_s))
+        controller.cost_params = params
         references.append(reference)
         offsets.append(integrator.offset.copy())
         info = controller.step(measured.astype(np.float32))
@@ -174,13 +185,17 @@ def fly(scenario, engine, vehicle=None, progress=True, label=None):
         ess.append(info.effective_samples)
         pending.append((k * period + latency, info.command))
         force = plant.draw_force()
+        missing.append(plant.missing_acceleration(x, active if latency else info.command, force))
         at, end = k * period, (k + 1) * period
+        acted = []
         while at < end:
             while pending and pending[0][0] <= at:
                 active = pending.pop(0)[1]
             until = min([end] + [s for s, _ in pending if s > at])
             x = plant.hold(x, active, (until - at) * sub_s, force_n=force, positions=fine)
+            acted.append(((until - at) * sub_s, active))
             at = until
+        observer.acted(acted)
         states.append(x)
         bar.update(1)
     bar.close()
@@ -193,7 +208,9 @@ def fly(scenario, engine, vehicle=None, progress=True, label=None):
                   initial_command=initial_command,
                   batches_without_finite_cost=controller.batches_without_finite_cost, wall_time_s=wall,
                   vehicle=vehicle, reference_offsets_m=np.array(offsets).reshape(steps, 3),
-                  references_m=np.array(references).reshape(steps, 3))
+                  references_m=np.array(references).reshape(steps, 3),
+                  disturbance_m_s2=np.array(estimates).reshape(steps, 3),
+                  missing_m_s2=np.array(missing).reshape(steps, 3))
 
 
 def box_clearance(positions, lo, hi, radius_m):
@@ -228,6 +245,9 @@ def flight_metrics(scenario, flight, engine_name, vehicle=None):
     per channel in its own unit (N, N m), and ``total_normalized``: the sum over channels of each
     channel's variation divided by its actuator range (u_max - u_min), dimensionless.
     ``min_clearance_m`` over every plant sub-step (see :func:`box_clearance`); ``None`` without obstacle.
+    ``disturbance_error_m_s2``: RMS over the last 5 s of |estimate - missing acceleration|
+    (:attr:`Flight.disturbance_m_s2`, :attr:`Flight.missing_m_s2`; without the observer, the RMS of
+    what the model misses).
     """
     vehicle = flight.vehicle if vehicle is None else vehicle
     target = np.asarray(scenario["target"])
@@ -256,6 +276,8 @@ def flight_metrics(scenario, flight, engine_name, vehicle=None):
         "nonfinite_costs": int(flight.nonfinite.sum()),
         "batches_without_finite_cost": int(flight.batches_without_finite_cost),
         "mean_effective_samples": _mean_or_none(flight.effective_samples),
+        "disturbance_error_m_s2": None if flight.disturbance_m_s2 is None else float(np.sqrt(np.mean(
+            np.sum((flight.disturbance_m_s2 - flight.missing_m_s2)[last[:-1]] ** 2, axis=1)))),
         "final_reference_offset_m": None if flight.reference_offsets_m is None
         else [float(v) for v in flight.reference_offsets_m[-1]],
         "wall_time_s": float(flight.wall_time_s),

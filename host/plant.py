@@ -138,6 +138,16 @@ class Plant:
             force = force + self._rng.normal(0.0, self.config.random_force_std_n, 3)
         return force
 
+    def missing_acceleration(self, x, u_cmd, force_n):
+        """The acceleration (3,) m/s^2 a model of the nominal vehicle without forces misses at state
+        ``x`` under ``u_cmd``: ``force_n`` over the true mass, plus the thrust's share the true mass
+        and thrust constant change, (thrust_scale T / m_true - T / m_model) R(q) e3."""
+        thrust = float(np.clip(u_cmd[0], self.u_min[0], self.u_max[0]))
+        w, qx, qy, qz = (float(v) for v in x[6:10])
+        r_e3 = np.array([2 * (qx * qz + w * qy), 2 * (qy * qz - w * qx), 1 - 2 * (qx * qx + qy * qy)])
+        scale = self.config.thrust_scale / self.mass_kg - 1.0 / self.vehicle.mass_kg
+        return scale * thrust * r_e3 + np.asarray(force_n, dtype=float) / self.mass_kg
+
     def measure(self, x):
         """The state the controller sees: ``x`` (13,) plus the configured measurement noise, float64.
 

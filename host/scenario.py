@@ -21,7 +21,8 @@ from hw.config import SAMPLING_SOURCES, ArrayConfig
 from hw.kernel.quadrotor import QuadrotorParams
 from hw.mppi.weights import WEIGHTINGS as CHIP_WEIGHTINGS, check_weighting
 
-from .mppi import AVERAGING_MODES, CostParams, MPPIConfig, ReferenceIntegrator, SAMPLING_MODES, WEIGHTINGS
+from .mppi import (AVERAGING_MODES, CostParams, DisturbanceObserver, MPPIConfig, ReferenceIntegrator, SAMPLING_MODES,
+                   WEIGHTINGS)
 from .plant import PlantConfig
 
 __all__ = ["FIELDS", "field_default", "Scenario", "load_scenario", "parse_overrides", "scenario_path", "SCENARIO_DIR"]
@@ -66,6 +67,9 @@ FIELDS = {
     "integral.gain": ("float", 0.0, "nonneg", "integral action: gain (1/s) of the reference offset (0: off; host.mppi.integral)"),
     "integral.radius_m": ("float", 0.1, "pos", "integral action only within this distance of the target (m)"),
     "integral.limit_m": ("float", 0.2, "nonneg", "largest reference offset per axis (m)"),
+    "observer.gain": ("float", 0.0, "nonneg", "disturbance observer: share of the velocity residual taken per "
+                      "control period, <= 1 (0: off; host.mppi.disturbance)"),
+    "observer.limit_m_s2": ("float", 3.0, "nonneg", "largest disturbance estimate per axis (m/s^2)"),
     "guide.clearance_m": ("float", 0.0, "nonneg", "detour waypoints this far outside the obstacle's cost box (m; 0: off; host.mppi.guide)"),
     "array.pipelines": ("int", 2, "pos", "P of the RTL array (RTL engines)"),
     "array.stage_size": ("int", 5, "pos", "S of the RTL array; must divide horizon"),
@@ -217,6 +221,12 @@ class Scenario:
                                    period_s=self["timing.control_period_s"], radius_m=self["integral.radius_m"],
                                    limit_m=self["integral.limit_m"])
 
+    def disturbance_observer(self, vehicle=QuadrotorParams()):
+        """:class:`DisturbanceObserver` of the ``observer.*`` fields for the controller's ``vehicle``
+        (gain 0: off, the estimate stays 0)."""
+        return DisturbanceObserver(vehicle, period_s=self["timing.control_period_s"], gain=self["observer.gain"],
+                                   limit_m_s2=self["observer.limit_m_s2"])
+
     def array_config(self, model="quadrotor"):
         """The RTL array this scenario needs: H = horizon, NMAX = rollouts, P and S from ``array.*``,
         sampling from ``sampling_source``, averaging from ``averaging``."""
@@ -274,6 +284,9 @@ def _check_together(v):
         except ValueError as error:
             key = "h" if v["weighting"] == "normalized" else "lambda"
             raise ValueError(f"scenario field {key!r}: {error}") from None
+    if not v["observer.gain"] <= 1.0:
+        raise ValueError(f"scenario field 'observer.gain' must be at most 1 (the whole residual per period), "
+                         f"not {v['observer.gain']!r}")
     if not v["sampling_correlation"] < 1.0:
         raise ValueError(f"scenario field 'sampling_correlation' must be below 1, not {v['sampling_correlation']!r}")
     if (v["obstacle.lo"] is None) != (v["obstacle.hi"] is None):

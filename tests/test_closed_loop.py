@@ -24,7 +24,8 @@ SMALL_ARRAY = ["rollouts=64", "horizon=6", "array.pipelines=2", "array.stage_siz
 
 @pytest.mark.parametrize("simulator, steps", [("verilator", 30), ("icarus", 3)])
 def test_rtl_and_golden_fly_identically(simulator, steps, record_property):
-    scenario = load_scenario("obstacle", parse_overrides(SMALL_ARRAY + [f"duration_s={steps * 0.02:.2f}"]))
+    mismatch = ["plant.mass_scale=1.1", "plant.force_n=[0.3,0,0]", "observer.gain=0.3"]   # dv_ext != 0 on the chip
+    scenario = load_scenario("obstacle", parse_overrides(SMALL_ARRAY + mismatch + [f"duration_s={steps * 0.02:.2f}"]))
     cfg = scenario.array_config()
     flights = {}
     for name in ("golden", simulator):
@@ -36,6 +37,7 @@ def test_rtl_and_golden_fly_identically(simulator, steps, record_property):
     assert golden.states.tobytes() == rtl.states.tobytes()
     assert golden.fine_positions.tobytes() == rtl.fine_positions.tobytes()
     assert np.linalg.norm(np.diff(golden.states[:, :3], axis=0), axis=1).sum() > 0   # it really flew
+    assert np.abs(golden.disturbance_m_s2[-1]).min() > 0 and golden.disturbance_m_s2.tobytes() == rtl.disturbance_m_s2.tobytes()
     record_property("vectors", (f"closed-loop steps on {simulator}", steps))
 
 
@@ -96,4 +98,5 @@ def test_folded_array_flies_identically(record_property):
     assert golden.commands.tobytes() == rtl.commands.tobytes()
     assert golden.states.tobytes() == rtl.states.tobytes()
     assert np.linalg.norm(np.diff(golden.states[:, :3], axis=0), axis=1).sum() > 0   # it really flew
+    assert np.abs(golden.disturbance_m_s2[-1]).min() > 0 and golden.disturbance_m_s2.tobytes() == rtl.disturbance_m_s2.tobytes()
     record_property("vectors", ("closed-loop steps, folded array, verilator", steps))

@@ -100,7 +100,7 @@ def test_golden_path_stays_float32():
         seen.update(v.dtype for v in x_next + [cost, model.terminal(x, p)])
     assert seen <= {np.dtype(np.float32), np.dtype(bool)}, seen
     j = rollout_costs(Quadrotor(), np.zeros(13, np.float32), np.zeros((3, 4, 4), np.float32),
-                      np.ones(54, np.float32))
+                      np.ones(Quadrotor.params.size, np.float32))
     assert j.dtype == np.float32
 
 

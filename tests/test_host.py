@@ -54,7 +54,7 @@ def test_plant_dynamics_agree_with_the_float32_kernel():
         x = rng.normal(size=13)
         x[6:10] /= np.linalg.norm(x[6:10])
         u = np.array([rng.uniform(0, 12), *rng.uniform(-0.2, 0.2, 3)])
-        x_next, _ = model.step([np.float32(v) for v in x], [np.float32(v) for v in u], np.zeros(54, np.float32))
+        x_next, _ = model.step([np.float32(v) for v in x], [np.float32(v) for v in u], np.zeros(model.params.size, np.float32))
         euler = (np.array(x_next, dtype=float) - x) / VEHICLE.dt_s
         exact = rigid_body_derivative(x, u, VEHICLE.mass_kg, VEHICLE.inertia_kg_m2, VEHICLE.gravity_m_s2, (0, 0, 0))
         assert np.allclose(euler, exact, atol=2e-4 * (1 + np.abs(exact).max()))
@@ -171,9 +171,10 @@ def test_reference_integrator_integrates_near_the_target_only():
 
 
 def test_integral_action_removes_the_mismatch_offset():
-    """Mass +10 %, 0.3 N wind: without integral action the vehicle holds a steady offset."""
+    """Mass +10 %, 0.3 N wind, the disturbance observer off: without integral action the vehicle holds
+    a steady offset."""
     mismatch = {"duration_s": 3.0, "rollouts": 64, "initial_position": [0.5, 0.5, 0.5], "seed": 1,
-                "plant.mass_scale": 1.1, "plant.force_n": [0.3, 0.0, 0.0]}
+                "plant.mass_scale": 1.1, "plant.force_n": [0.3, 0.0, 0.0], "observer.gain": 0.0}
     errors = {}
     for gain in (0.0, 1.5):
         scenario = load_scenario("reach", {**mismatch, "integral.gain": gain})
@@ -251,7 +252,7 @@ def test_shipped_scenarios_load():
     params = obstacle.cost_params()
     assert np.allclose(params.box_lo, np.array(lo) - VEHICLE.radius_m)
     assert np.allclose(params.box_hi, np.array(hi) + VEHICLE.radius_m)
-    assert params.to_vector().shape == (54,)
+    assert params.to_vector().shape == (Quadrotor.params.size,)
     assert obstacle.array_config().horizon == 25 and obstacle.array_config().max_rollouts >= 200
 
 
@@ -458,12 +459,13 @@ def test_batch_check_names_the_bad_parameter_vector():
     engine = GoldenEngine(ArrayConfig(horizon=5, max_rollouts=4))
     assert isinstance(engine, Engine) and not isinstance(_FixedEngine(), Engine)
     u = np.zeros((2, 5, 4), np.float32)
-    with pytest.raises(ValueError, match=r"shape \(54,\) for model 'quadrotor', not \(53,\)"):
-        engine.costs(np.zeros(13, np.float32), u, _Vector(np.zeros(53, np.float32)))
+    n = Quadrotor.params.size
+    with pytest.raises(ValueError, match=rf"shape \({n},\) for model 'quadrotor', not \({n - 1},\)"):
+        engine.costs(np.zeros(13, np.float32), u, _Vector(np.zeros(n - 1, np.float32)))
     with pytest.raises(TypeError, match="must be float32, not float64"):
-        engine.costs(np.zeros(13, np.float32), u, _Vector(np.zeros(54)))
+        engine.costs(np.zeros(13, np.float32), u, _Vector(np.zeros(n)))
     with pytest.raises(TypeError, match="to_vector"):
-        engine.costs(np.zeros(13, np.float32), u, np.zeros(54, np.float32))
+        engine.costs(np.zeros(13, np.float32), u, np.zeros(n, np.float32))
 
 
 class _Vector:

@@ -14,6 +14,7 @@ import pytest
 from host.engines import GoldenEngine
 from host.mppi import CostParams, SamplingParams
 from hw.config import ArrayConfig, Fold
+from hw.kernel.quadrotor import PARAMS
 from hw.engine_protocol import EngineBase
 from hw.mppi.weights import MODE_LAMBDA, MODE_NORMALIZED
 from sim.engines import RTLEngine
@@ -184,6 +185,9 @@ def test_rtl_mppi_step_refuses_bad_input_before_the_simulator(engines, monkeypat
         replace(engine.design, averager=None).mppi_cycles(4)
 
 
+N_PARAMS = PARAMS.size
+
+
 def test_averaging_registers_follow_the_sampling_registers():
     """Native cfg_addr: AVG_ENABLE right after the sampling words; the mode words are the weights' ones."""
     from hw.rollout.assemble import assemble_array
@@ -191,5 +195,5 @@ def test_averaging_registers_follow_the_sampling_registers():
     lay = built.layout
     assert built.array.layout is lay and built.regmap.layout == lay
     assert (lay.sampling_addr, lay.n_sampling, lay.averaging_addr, lay.n_averaging, lay.result_words) == \
-        (13 + 54 + 1, 14, 13 + 54 + 1 + 14, 3, 2 * 4 + 4)
+        (13 + N_PARAMS + 1, 14, 13 + N_PARAMS + 1 + 14, 3, 2 * 4 + 4)
     assert built.averager.horizon == 2 and MODE_NORMALIZED == np.float32(1.0) and MODE_LAMBDA == np.float32(0.0)

@@ -201,7 +201,10 @@ class ByteCounter:
 @pytest.mark.parametrize("n", [200, 2000])
 def test_link_bytes_per_step_match_what_the_controller_sends(n):
     from host.link import LINK_MODES, link_bytes, link_mode
-    expected = {"host_sampling": (280 + 400 * n, 8 * n), "onchip_sampling": (736, 8 * n), "onchip_averaging": (748, 832)}
+    from hw.kernel.quadrotor import PARAMS
+    regs = 4 * (1 + 13 + PARAMS.size + 2)          # N, x0, p, CTRL and STATUS; + 14 sampling, 3 averaging words
+    expected = {"host_sampling": (regs + 400 * n, 8 * n), "onchip_sampling": (regs + 56 + 400, 8 * n),
+                "onchip_averaging": (regs + 56 + 12 + 400, 8 * (25 * 4 + 4))}
     for source, averaging in (("host", "host"), ("onchip", "host"), ("onchip", "onchip")):
         scenario = load_scenario("reach", {"rollouts": n, "sampling_source": source, "averaging": averaging})
         mode = link_mode(source, averaging)

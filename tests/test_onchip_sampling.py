@@ -203,7 +203,7 @@ def test_rtl_sampled_costs_equal_golden_on_two_shapes(onchip_engines, record_pro
     other = onchip_engines(SHAPE_A).costs_sampled(X0, NOMINAL, sp.with_batch(4), PARAMS, 16).view(np.uint32)
     assert np.array_equal(other, _golden_costs(SHAPE_A, sp.with_batch(4), 16)) and not np.array_equal(other, costs[SHAPE_A, 16])
     engine = onchip_engines(SHAPE_A)
-    assert 4 * engine.design.layout.batch_words(16) == 4 * (13 + 54 + 1 + 14 + 3) + 4 * 4 * 4   # N, x0, p, sampling, averaging; the nominal
+    assert 4 * engine.design.layout.batch_words(16) == 4 * (13 + get_model('quadrotor').params.size + 1 + 14 + 3) + 4 * 4 * 4   # N, x0, p, sampling, averaging; the nominal
     with pytest.raises(ValueError, match="samples its inputs on chip: call costs_sampled"):
         engine.costs(X0, onchip_inputs(SHAPE_A, sp, NOMINAL, 4), PARAMS)
     for args, error, message in [((NOMINAL.astype(np.float64), sp, PARAMS, 4), TypeError, "nominal must be float32"),

@@ -1,7 +1,9 @@
 #!/bin/sh
 # The Monte-Carlo campaign behind docs/figures/sweep_*: reach and obstacle, fixed and randomized,
 # N in {50, 100, 200, 2000}, seeds 1..SEEDS (golden engine), a plant-mismatch column at N = 200
-# (mass +10 %, inertia +20 %, 0.3 N wind along +x), and N = 200 for seeds 1..VSEEDS on Verilator.
+# (mass +10 %, inertia +20 %, 0.3 N wind along +x), gusts (a random 0.2 N force per axis and
+# control period) and inertia +20 % alone on the randomized obstacle at N = 200, and N = 200 for
+# seeds 1..VSEEDS on Verilator.
 # Run from the repository root:   sh docs/figures/sweep.sh [golden] [verilator]
 # Resumable: run again (with more SEEDS, say) and only the missing runs fly. WORKERS=1 by default.
 set -e
@@ -13,6 +15,8 @@ OUT=${OUT:-build/sweep}
 FIG=docs/figures
 GRID="--grid rollouts=50,100,200,2000"
 MISMATCH="--set rollouts=200 --set plant.mass_scale=1.1 --set plant.inertia_scale=1.2 --set plant.force_n=[0.3,0,0]"
+GUSTS="--set rollouts=200 --set plant.random_force_std_n=0.2"
+INERTIA="--set rollouts=200 --set plant.inertia_scale=1.2"
 SWEEP="$BIN/mppi-accel sweep --workers $WORKERS --quiet"
 PARTS=${*:-golden verilator}
 
@@ -24,6 +28,8 @@ for part in $PARTS; do
     $SWEEP reach obstacle --out $OUT/golden --seeds $SEEDS $MISMATCH
     $SWEEP reach --randomize target --out $OUT/golden --seeds $SEEDS $MISMATCH
     $SWEEP obstacle --randomize obstacle --out $OUT/golden --seeds $SEEDS $MISMATCH
+    $SWEEP obstacle --randomize obstacle --out $OUT/golden --seeds $SEEDS $GUSTS
+    $SWEEP obstacle --randomize obstacle --out $OUT/golden --seeds $SEEDS $INERTIA
     $SWEEP reach obstacle --out $OUT/golden --seeds $SEEDS $GRID
     $SWEEP reach --randomize target --out $OUT/golden --seeds $SEEDS $GRID
     mkdir -p $FIG

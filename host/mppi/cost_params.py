@@ -1,4 +1,5 @@
-"""Runtime cost parameters the host writes into the accelerator: reference, weights, obstacle box."""
+"""Runtime parameters the host writes into the accelerator: reference, weights, obstacle box, and the
+disturbance estimate the rollouts predict with."""
 
 from dataclasses import dataclass, replace
 
@@ -32,6 +33,7 @@ class CostParams:
     box_lo: tuple = NO_BOX[0]
     box_hi: tuple = NO_BOX[1]
     obstacle_penalty: float = 0.0
+    dv_ext: tuple = (0.0, 0.0, 0.0)
 
     @classmethod
     def default(cls, target=(0.0, 0.0, 0.0), vehicle=QuadrotorParams()):
@@ -46,8 +48,18 @@ class CostParams:
     def with_box(self, lo, hi, penalty):
         return replace(self, box_lo=tuple(lo), box_hi=tuple(hi), obstacle_penalty=float(penalty))
 
+    def with_disturbance(self, dv_ext):
+        """These parameters with the velocity increment per model step ``dv_ext`` (3, m/s, world frame:
+        dt times the estimated external acceleration, :mod:`host.mppi.disturbance`).
+
+        Raises ``ValueError`` naming the values when one is not finite."""
+        dv = tuple(float(v) for v in dv_ext)
+        if len(dv) != 3 or not all(np.isfinite(dv)):
+            raise ValueError(f"dv_ext must be 3 finite numbers (m/s per step), not {tuple(dv_ext)!r}")
+        return replace(self, dv_ext=dv)
+
     def to_vector(self):
-        """float32 (54,) in the order of :data:`~hw.kernel.quadrotor.PARAMS`."""
+        """float32 (PARAMS.size,) in the order of :data:`~hw.kernel.quadrotor.PARAMS`."""
         parts = []
         for name, n in PARAMS.fields:
             value = getattr(self, name)

@@ -72,6 +72,8 @@ def _cell_stats(cell, n, runs, failures):
         "input_total_variation": {"normalized_median": _quantile(tv, 0.5),
                                   "thrust_n_median": _quantile([m["input_total_variation"]["thrust_n"]
                                                                 for m in metrics], 0.5)},
+        "disturbance_error_m_s2": {"median": _quantile([m["disturbance_error_m_s2"] for m in metrics
+                                                        if m.get("disturbance_error_m_s2") is not None], 0.5)},
         "nonfinite_costs": sum(m["nonfinite_costs"] for m in metrics),
         "mean_run_wall_time_s": float(np.mean([r["run_wall_time_s"] for r in runs])) if runs else None,
         "failures": [{"run_id": f["run_id"], "seed": f["seed"], "error": f["error"]} for f in failures],
@@ -98,8 +100,9 @@ def summary_markdown(cells):
     """The per-cell table (Markdown)."""
     lines = ["| cell | N | runs | failed | success | missed: collided / final error / settle | "
              "final error median / p90 (cm) | settle median / p90 (s) | min clearance least / median (cm) | "
-             "input TV (normalized, median) | non-finite costs |",
-             "|---|---|---|---|---|---|---|---|---|---|---|"]
+             "input TV (normalized, median) | thrust TV median (N) | disturbance error median (m/s^2) | "
+             "non-finite costs |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for c in cells:
         m, fe, st, cl = c["missed"], c["final_error_m"], c["settle_time_s"], c["min_clearance_m"]
         rate = "-" if c["success_rate"] is None else f"{c['successes']}/{c['runs']} ({100 * c['success_rate']:.0f} %)"
@@ -107,7 +110,9 @@ def summary_markdown(cells):
                      f"{m['collided']} / {m['final_error']} / {m['settle']} | {_fmt(fe['median'], 100)} / "
                      f"{_fmt(fe['p90'], 100)} | {_fmt(st['median'])} / {_fmt(st['p90'])} | "
                      f"{_fmt(cl['min'], 100, 1)} / {_fmt(cl['median'], 100, 1)} | "
-                     f"{_fmt(c['input_total_variation']['normalized_median'], 1, 1)} | {c['nonfinite_costs']} |")
+                     f"{_fmt(c['input_total_variation']['normalized_median'], 1, 1)} | "
+                     f"{_fmt(c['input_total_variation']['thrust_n_median'], 1, 0)} | "
+                     f"{_fmt(c['disturbance_error_m_s2']['median'], 1, 3)} | {c['nonfinite_costs']} |")
     failures = [(c, f) for c in cells for f in c["failures"]]
     if failures:
         lines += ["", "Failed runs (both tries):", ""]

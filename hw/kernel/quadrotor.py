@@ -5,13 +5,19 @@ State x (13): position p (m, world frame), velocity v (m/s), attitude quaternion
 torques tau (N m), as in the paper.
 
     p' = v
-    v' = (T / m) R(q) e3 - g e3
+    v' = (T / m) R(q) e3 - g e3 + a_ext
     q' = 1/2 q (x) (0, omega)
     omega' = J^-1 (tau - omega x J omega),   J = diag(Jx, Jy, Jz)
 
 Explicit Euler with dt = 0.02 s (the paper: 25 intervals of 0.02 s). No division, square root or
 trigonometry: 2 dt / m, dt / J and the like are folded into float32 constants in
 :meth:`Quadrotor.__init__`. The quaternion is not renormalised inside the horizon (25 steps).
+
+a_ext is what the model misses (a wrong mass, wind), as the host's disturbance observer
+(:mod:`host.mppi.disturbance`) estimates it; it enters as the runtime parameter ``dv_ext`` = dt a_ext
+(float32, m/s per step, world frame), added to the velocity, so the rollouts on the chip predict
+with it. A torque term (omega' += alpha_ext) would take three more adds: at fold (4, 4, 1) the
+rollout step's 81 add/sub would become 84 (II 21 either way) with the force, 87 (II 22) with both.
 
 Costs (runtime parameters, see :data:`PARAMS`): the running cost L is the weighted squared error of
 every state component against the reference state plus the weighted squared deviation of u from the
@@ -36,7 +42,7 @@ __all__ = ["QuadrotorParams", "Quadrotor", "PARAMS", "STATE_NAMES", "INPUT_NAMES
 STATE_NAMES = ("px", "py", "pz", "vx", "vy", "vz", "qw", "qx", "qy", "qz", "wx", "wy", "wz")
 INPUT_NAMES = ("thrust", "tau_x", "tau_y", "tau_z")
 
-#: Runtime parameter vector of the quadrotor kernel (54 float32).
+#: Runtime parameter vector of the quadrotor kernel (57 float32).
 PARAMS = ParamLayout((
     ("x_ref", 13),            # reference state
     ("u_ref", 4),             # reference input (hover thrust, zero torques)
@@ -46,6 +52,7 @@ PARAMS = ParamLayout((
     ("box_lo", 3),            # obstacle box, lower corner (m), inflated by the vehicle radius
     ("box_hi", 3),            # obstacle box, upper corner (m)
     ("obstacle_penalty", 1),  # cost added per step inside the box
+    ("dv_ext", 3),            # velocity increment per step from the estimated disturbance (m/s, world)
 ))
 
 
@@ -133,11 +140,13 @@ class Quadrotor(Model):
         px, py, pz, vx, vy, vz, qw, qx, qy, qz, wx, wy, wz = x
         thrust, tau_x, tau_y, tau_z = u
         dt, hdt = self.dt, self.half_dt
-        # v' = (T/m) R(q) e3 - g e3, with R(q) e3 = (2(xz + wy), 2(yz - wx), 1 - 2(x^2 + y^2))
+        q = self.params.split(p)
+        dvx, dvy, dvz = q["dv_ext"]
+        # v' = (T/m) R(q) e3 - g e3 + a_ext, with R(q) e3 = (2(xz + wy), 2(yz - wx), 1 - 2(x^2 + y^2))
         a = thrust * self.two_dt_over_m
-        vx_n = vx + a * (qx * qz + qw * qy)
-        vy_n = vy + a * (qy * qz - qw * qx)
-        vz_n = vz + (thrust * self.dt_over_m - a * (qx * qx + qy * qy)) - self.dt_g
+        vx_n = (vx + dvx) + a * (qx * qz + qw * qy)
+        vy_n = (vy + dvy) + a * (qy * qz - qw * qx)
+        vz_n = (vz + dvz) + (thrust * self.dt_over_m - a * (qx * qx + qy * qy)) - self.dt_g
         # q' = 1/2 q (x) (0, omega)
         qw_n = qw - hdt * ((qx * wx + qy * wy) + qz * wz)
         qx_n = qx + hdt * ((qw * wx + qy * wz) - qz * wy)
@@ -150,7 +159,6 @@ class Quadrotor(Model):
         wz_n = wz + (kz * tau_z + gz * (wx * wy))
         x_next = [px + dt * vx, py + dt * vy, pz + dt * vz, vx_n, vy_n, vz_n,
                   qw_n, qx_n, qy_n, qz_n, wx_n, wy_n, wz_n]
-        q = self.params.split(p)
         cost = tree_sum([self._state_error(x, q["x_ref"], q["w_x"]),
                          tree_sum([w * ((uj - r) * (uj - r)) for uj, r, w in zip(u, q["u_ref"], q["w_u"])]),
                          self._obstacle(x, q)])
