@@ -39,6 +39,7 @@ sys.path.insert(0, str(REPO_ROOT / "bench"))
 from fold_synth import synth_stage                     # noqa: E402
 from synth_table import PAPER_TABLE_I                  # noqa: E402
 from hw.dataflow import parse_budget                   # noqa: E402
+from hw.fp import MAX_LATENCY, core_name               # noqa: E402
 from hw.synth import synthesize                        # noqa: E402
 from hw.synth.device import XCU55C                     # noqa: E402
 from hw.synth.hierarchy import units_from_hierarchy    # noqa: E402
@@ -49,7 +50,8 @@ MAX_ROLLOUTS = 256
 BUDGETS = ("1,1,1", "4,4,1", "16,16,2")
 #: Array shapes (P, K, S) whose other modules are measured too (beside the paper's five).
 REST_SHAPES = ((1, 1, 25),)
-_DATAPATH = ("fp32_", "_rollout_dp", "_terminal_dp")
+#: Every float core's module name (:func:`hw.fp.core_name`): measured with the datapaths, not as the rest.
+_CORES = {core_name(op, latency) for op in MAX_LATENCY for latency in range(MAX_LATENCY[op] + 1)}
 
 
 def _budget(text):
@@ -63,8 +65,9 @@ def array_rest(p, k, s, model="quadrotor"):
     cfg = ArrayConfig(pipelines=p, horizon=k * s, stage_size=s, max_rollouts=MAX_ROLLOUTS, model=model)
     design = build_array(cfg)
     files = design.library.write(REPO_ROOT / "build" / "synth" / "verilog" / "area_throughput" / cfg.tag)
-    units = [u for u in units_from_hierarchy(files, design.top) if u.module != design.top.replace("mppi_array", "mppi_axi")
-             and not (u.module.startswith(_DATAPATH[0]) or u.module.endswith(_DATAPATH[1:]))]
+    skip = {design.axi_top, design.modules["rollout"], design.modules["terminal"]}
+    units = [u for u in units_from_hierarchy(files, design.top) if u.module not in skip
+             and u.module not in _CORES]
     result = synthesize(units, mode="per-module", jobs=1)
     return {"luts": result["luts"], "ffs": result["ffs"], "dsps": result["dsps"], "bram36": result["bram36"],
             "modules": [u["module"] for u in result["units"]]}

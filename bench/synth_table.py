@@ -45,12 +45,14 @@ def _stand_in_core(op):
 def stand_in_shape(p, k, s, mode="per-module", jobs=2, max_rollouts=None):
     """Float cores standing in for the array shape (P, K, S); same keys as :func:`synth_shape`."""
     from hw.synth import SynthUnit, synthesize
-    from hw.synth.array import check_shape, rollouts_per_cycle
+    from hw.config import ArrayConfig
+    from hw.synth.array import check_shape
     check_shape(p, k * s, s, max_rollouts)
     units = [SynthUnit((path,), name, p * k) for path, name in map(_stand_in_core, ("add", "mul"))]
     result = synthesize(units, mode="per-module", jobs=jobs)
     return {**result, "pipelines": p, "horizon": k * s, "stage_size": s, "stages": k,
-            "rollouts_per_cycle": rollouts_per_cycle(p, s), "stand_in": True}
+            "rollouts_per_cycle": ArrayConfig(pipelines=p, horizon=k * s, stage_size=s).rollouts_per_cycle,
+            "stand_in": True}
 
 
 def _when(result):

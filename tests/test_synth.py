@@ -14,7 +14,7 @@ import pytest
 
 from hw.fp import MAX_LATENCY
 from hw.synth import SynthUnit, synthesize
-from hw.synth.array import check_shape, rollouts_per_cycle
+from hw.synth.array import check_shape
 from hw.synth.cells import resources
 from hw.synth.cores import synth_core
 from hw.synth.depth import logic_depth
@@ -59,7 +59,7 @@ def test_core_synthesis_cache_cli_and_bench(tmp_path, monkeypatch, capsys):
     assert printed["fmax_est_mhz"] == xcup_fmax_estimate(first["logic_levels"]) and printed["rollout_steps_per_s"] is None
 
     bench = _bench()  # table and plot code, with the real core result standing in for one shape
-    row = {**first, "pipelines": 1, "stages": 25, "stage_size": 1, "rollouts_per_cycle": rollouts_per_cycle(1, 1)}
+    row = {**first, "pipelines": 1, "stages": 25, "stage_size": 1, "rollouts_per_cycle": 1.0}      # P / S
     text = "\n".join(bench.table_markdown([row], banner=bench.STAND_IN_BANNER))
     assert "12.58" in text and "STAND-IN" in text
     assert bench.sweep_plot([row], tmp_path / "sweep.png", banner=True).stat().st_size > 1000

@@ -11,7 +11,7 @@ from pathlib import Path
 from .flow import MODES, SynthUnit, synthesize
 from .hierarchy import units_from_hierarchy
 
-__all__ = ["ARRAY_VERILOG_DIR", "check_shape", "rollouts_per_cycle", "synth_array"]
+__all__ = ["ARRAY_VERILOG_DIR", "check_shape", "synth_array"]
 
 #: Where each array configuration's Verilog is written for synthesis.
 ARRAY_VERILOG_DIR = Path(__file__).resolve().parents[2] / "build" / "synth" / "verilog"
@@ -30,11 +30,6 @@ def check_shape(pipelines, horizon, stage_size, max_rollouts=None, fold=None):
     from hw.config import ArrayConfig
     kwargs = {} if max_rollouts is None else {"max_rollouts": max_rollouts}
     return ArrayConfig(pipelines=pipelines, horizon=horizon, stage_size=stage_size, fold=fold, **kwargs).stages
-
-
-def rollouts_per_cycle(pipelines, stage_size):
-    """Rollouts finished per clock cycle in steady state: ``P / S`` (a stage takes S cycles per rollout)."""
-    return pipelines / stage_size
 
 
 def _write_array(pipelines, horizon, stage_size, max_rollouts, out_dir, fold=None):
@@ -70,7 +65,8 @@ def synth_array(pipelines, horizon, stage_size, max_rollouts=None, mode="per-mod
     dict
         :func:`hw.synth.synthesize`'s result plus ``pipelines``, ``horizon``, ``stage_size``,
         ``stages`` (K), ``max_rollouts`` (the N used), ``fold`` (the budget as text, or ``None``) and
-        ``rollouts_per_cycle`` (P / S, spatial; P / (S x II) folded, II in ``ii``).
+        ``rollouts_per_cycle`` (:attr:`hw.rollout.timing.ArrayTiming.rollouts_per_cycle`: P / S
+        spatial, P / (S x II) folded, II in ``ii``).
     """
     stages = check_shape(pipelines, horizon, stage_size, max_rollouts, fold)
     if mode not in MODES:
@@ -86,7 +82,7 @@ def synth_array(pipelines, horizon, stage_size, max_rollouts=None, mode="per-mod
         plan = (units or units_from_hierarchy)(files, top)
     result = synthesize(plan, mode=mode, jobs=jobs, cache_dir=cache_dir)
     from hw.rollout.assemble import array_timing
-    ii = array_timing(config).ii
+    timing = array_timing(config)
     return {**result, "top": top, "pipelines": pipelines, "horizon": horizon, "stage_size": stage_size,
-            "stages": stages, "max_rollouts": max_rollouts, "fold": None if fold is None else str(fold), "ii": ii,
-            "rollouts_per_cycle": rollouts_per_cycle(pipelines, stage_size) / ii}
+            "stages": stages, "max_rollouts": max_rollouts, "fold": None if fold is None else str(fold),
+            "ii": timing.ii, "rollouts_per_cycle": timing.rollouts_per_cycle}
