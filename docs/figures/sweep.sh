@@ -3,7 +3,8 @@
 # N in {50, 100, 200, 2000}, seeds 1..SEEDS (golden engine), a plant-mismatch column at N = 200
 # (mass +10 %, inertia +20 %, 0.3 N wind along +x), gusts (a random 0.2 N force per axis and
 # control period) and inertia +20 % alone on the randomized obstacle at N = 200, and N = 200 for
-# seeds 1..VSEEDS on Verilator.
+# seeds 1..VSEEDS on Verilator (the four N = 200 cells and the randomized obstacle with mismatch,
+# where the observer's dv_ext reaches the chip).
 # Run from the repository root:   sh docs/figures/sweep.sh [golden] [verilator]
 # Resumable: run again (with more SEEDS, say) and only the missing runs fly. WORKERS=1 by default.
 set -e
@@ -44,6 +45,7 @@ for part in $PARTS; do
       $SWEEP reach obstacle --out $OUT/verilator --seeds $k $V
       $SWEEP reach --randomize target --out $OUT/verilator --seeds $k $V
       $SWEEP obstacle --randomize obstacle --out $OUT/verilator --seeds $k $V
+      $SWEEP obstacle --randomize obstacle --out $OUT/verilator --seeds $k $MISMATCH --engine verilator
     done
     mkdir -p $FIG
     cp $OUT/verilator/summary.md $FIG/sweep_verilator.md
