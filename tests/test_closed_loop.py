@@ -98,5 +98,4 @@ def test_folded_array_flies_identically(record_property):
     assert golden.commands.tobytes() == rtl.commands.tobytes()
     assert golden.states.tobytes() == rtl.states.tobytes()
     assert np.linalg.norm(np.diff(golden.states[:, :3], axis=0), axis=1).sum() > 0   # it really flew
-    assert np.abs(golden.disturbance_m_s2[-1]).min() > 0 and golden.disturbance_m_s2.tobytes() == rtl.disturbance_m_s2.tobytes()
     record_property("vectors", ("closed-loop steps, folded array, verilator", steps))

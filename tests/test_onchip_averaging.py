@@ -14,7 +14,7 @@ import pytest
 from host.engines import GoldenEngine
 from host.mppi import CostParams, SamplingParams
 from hw.config import ArrayConfig, Fold
-from hw.kernel.quadrotor import PARAMS
+from hw.kernel.quadrotor import PARAMS as KERNEL_PARAMS
 from hw.engine_protocol import EngineBase
 from hw.mppi.weights import MODE_LAMBDA, MODE_NORMALIZED
 from sim.engines import RTLEngine
@@ -185,7 +185,7 @@ def test_rtl_mppi_step_refuses_bad_input_before_the_simulator(engines, monkeypat
         replace(engine.design, averager=None).mppi_cycles(4)
 
 
-N_PARAMS = PARAMS.size
+N_PARAMS = KERNEL_PARAMS.size
 
 
 def test_averaging_registers_follow_the_sampling_registers():
