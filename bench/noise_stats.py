@@ -3,11 +3,13 @@
 Draws ``--draws`` values (default 10,000,000) in chunks of shape (2 seeds, 2 batches, R rollouts,
 25 steps, 4 channels), so memory stays bounded (about 30 MB per million draws in a chunk), and
 reports mean, variance, the exact Kolmogorov-Smirnov distance to N(0, 1) (from the counts of each
-distinct float32 value: the generator has 4,096 of them), the extreme draws, and the
-Pearson correlation between neighbouring seeds, batches, rollouts, steps and channels.
+distinct float32 value: the generator has 8,188 of them), the extreme draws, the counts beyond
+3, 4, 5 and 6 sigma against N(0, 1)'s, and the Pearson correlation between neighbouring seeds,
+batches, rollouts, steps and channels.
 
 ``--synth`` instead synthesises with Yosys for the xcu55c (``hw.synth``, flat, out of context): the
-generator's datapath (one Threefry call, its 5 draws; ``noise4_dp``: the 4 a quadrotor stage uses),
+generator's datapath (one Threefry call, its 2 draws; ``noise4_dp``: the 4 a quadrotor stage uses,
+two calls),
 its Threefry-2x32-20 part alone (``bits`` outputs) and a stage's whole 4-channel sampler (u =
 clip(nominal + sigma * eps)); ``--units`` picks some.
 
@@ -15,11 +17,11 @@ clip(nominal + sigma * eps)); ``--units`` picks some.
 context, ``--seeds``): LUT4, DP16KD, MULT18 and fmax.
 
 ``--designs`` instead prints the exact distribution properties (no sampling) of the Gaussian
-constructions considered: table inversion of a b-bit uniform (b = 10, 12, 14; the generator uses
-12), the sum of four 8-bit uniforms through a quantile table, the plain CLT of four 16-bit uniforms:
+constructions considered: table inversion of a b-bit uniform (b = 10, 12, 14), the 12-bit one with
+two 10-bit tail levels (the generator's), the sum of four 8-bit uniforms through a quantile table, the plain CLT of four 16-bit uniforms:
 the numbers behind ``hw.kernel.noise``'s choice.
 
-``--rtl N`` instead streams N counters (5 draws each) through the generator's datapath on
+``--rtl N`` instead streams N counters (2 draws each) through the generator's datapath on
 ``--simulator`` (default Verilator) and compares every output bit-exact with the golden model.
 
 Usage: ``python bench/noise_stats.py [--draws N] [--seed S] [--synth [--units U ..]] [--ecp5 UNIT [--seeds K]]
@@ -43,6 +45,8 @@ STEPS, CHANNELS = 25, 4
 #: The statistical bounds the generator must meet (for >= 10,000,000 draws).
 BOUNDS = {"|mean|": 1e-3, "|variance - 1|": 2e-3, "KS distance": 0.01, "|correlation|": 2e-3}
 AXES = ("seed", "batch", "rollout", "step", "channel")
+#: |z| thresholds whose exceedance counts are compared with N(0, 1)'s 2 Q(k).
+TAIL_SIGMAS = (3, 4, 5, 6)
 PLURAL = {"seed": "seeds", "batch": "batches", "rollout": "rollouts", "step": "steps", "channel": "channels"}
 
 
@@ -78,6 +82,7 @@ def noise_statistics(draws, seed=0, rollouts_per_chunk=2500):
     values, counts = np.zeros(0, np.float32), np.zeros(0, np.int64)
     pairs = {axis: _Pairs() for axis in AXES}
     lo, hi = np.inf, -np.inf
+    beyond = np.zeros(len(TAIL_SIGMAS), np.int64)
     for k in range(chunks):
         i = (np.arange(rollouts) + k * rollouts).reshape(1, 1, rollouts, 1, 1)
         z = sample(s, b, i, t, c)
@@ -86,6 +91,7 @@ def noise_statistics(draws, seed=0, rollouts_per_chunk=2500):
         total += z64.sum()
         total_sq += (z64 * z64).sum()
         lo, hi = min(lo, z.min()), max(hi, z.max())
+        beyond += [np.count_nonzero(np.abs(z) > k) for k in TAIL_SIGMAS]
         u, cnt = np.unique(z, return_counts=True)
         values, inverse = np.unique(np.concatenate([values, u]), return_inverse=True)
         merged = np.zeros(len(values), np.int64)
@@ -101,7 +107,8 @@ def noise_statistics(draws, seed=0, rollouts_per_chunk=2500):
     cdf_before = cdf_after - counts / n
     ks = max(np.max(np.abs(cdf_after - phi)), np.max(np.abs(cdf_before - phi)))
     return {"draws": n, "mean": mean, "variance": variance, "ks": ks, "min": float(lo), "max": float(hi),
-            "distinct": len(values), "corr": {axis: pairs[axis].corr() for axis in AXES},
+            "distinct": len(values), "beyond": dict(zip(TAIL_SIGMAS, beyond.tolist())),
+            "corr": {axis: pairs[axis].corr() for axis in AXES},
             "pairs": {axis: pairs[axis].n for axis in AXES}}
 
 
@@ -117,7 +124,14 @@ def table(stats):
              "| statistic | value | bound | |", "|---|---:|---:|---|"]
     lines += [f"| {name} | {value:.2e} | {bound:.0e} | {'ok' if value <= bound else 'FAIL'} |"
               for name, value, bound in rows]
-    return lines, all(value <= bound for _, value, bound in rows)
+    tails_ok = True
+    lines += ["", "| tail | draws beyond | N(0, 1) expects | within 5 sd + 1 |", "|---|---:|---:|---|"]
+    for k, count in stats["beyond"].items():
+        expected = stats["draws"] * 2 * (1 - NormalDist().cdf(k))
+        ok = abs(count - expected) <= 5 * np.sqrt(expected) + 1
+        tails_ok &= ok
+        lines.append(f"| \\|z\\| > {k} | {count:,} | {expected:,.1f} | {'ok' if ok else 'FAIL'} |")
+    return lines, tails_ok and all(value <= bound for _, value, bound in rows)
 
 
 def _discrete_properties(values, probs):
@@ -134,15 +148,18 @@ def _discrete_properties(values, probs):
 def design_lines():
     """Exact properties of the candidate Gaussian constructions (module docstring): markdown lines."""
     from math import comb
-    from hw.kernel.noise import _magnitudes
+    from hw.kernel.noise import TAIL_BITS, _entry_probabilities, _magnitudes
     normal = NormalDist()
     lines = ["| construction | uniform bits per draw | draws per Threefry call | table | KS distance | variance - 1 | tails end at |",
              "|---|---:|---:|---|---:|---:|---:|"]
-    for bits in (10, 12, 14):
-        m = _magnitudes(bits - 1).astype(np.float64)
-        ks, var, tail = _discrete_properties(np.concatenate([-m, m]), np.full(2 * len(m), 1 / (2 * len(m))))
-        lines.append(f"| inversion, 2^{bits} bin means{' (chosen)' if bits == 12 else ''} | {bits} | {64 // bits} | "
-                     f"{len(m):,} x 31 bit | {ks:.1e} | {var:.1e} | {tail:.2f} |")
+    for bits, tail_bits in ((10, 0), (12, 0), (14, 0), (12, TAIL_BITS)):
+        m = _magnitudes(bits - 1, tail_bits).astype(np.float64)
+        p = _entry_probabilities(bits - 1, tail_bits) / 2
+        ks, var, tail = _discrete_properties(np.concatenate([-m, m]), np.concatenate([p, p]))
+        name = (f"inversion, 2^{bits} bin means, two 2^{tail_bits}-bin tail levels (chosen)" if tail_bits
+                else f"inversion, 2^{bits} bin means")
+        uniform = bits + 2 * tail_bits
+        lines.append(f"| {name} | {uniform} | {64 // uniform} | {len(m):,} x 31 bit | {ks:.1e} | {var:.1e} | {tail:.2f} |")
     counts = np.ones(256)                               # sum of four 8-bit uniforms, S in 0..1020
     for _ in range(3):
         counts = np.convolve(counts, np.ones(256))
@@ -175,7 +192,7 @@ def rtl_vectors(n, rng):
 
 def rtl_mismatches(n, simulator="verilator", seed=None):
     """Run ``n`` counters through the RTL generator; return the indices of rows differing from golden
-    (the 5 draws ``z`` and both Threefry words, all 32 bits) and a description of the first one."""
+    (the 2 draws ``z`` and both Threefry words, all 32 bits) and a description of the first one."""
     from hw.dataflow import trace
     from hw.kernel.noise import NOISE_INPUTS, noise_stage
     from sim.datapath import run_datapath
@@ -197,7 +214,7 @@ def rtl_mismatches(n, simulator="verilator", seed=None):
 
 
 def _unit_graphs():
-    """name -> graph of the synthesised units: the generator (5 draws of one call), the generator as a
+    """name -> graph of the synthesised units: the generator (2 draws of one call), the generator as a
     4-channel stage uses it, its Threefry part, and a stage's whole 4-channel sampler."""
     from hw.dataflow import trace
     from hw.kernel.noise import NOISE_INPUTS, noise_stage, noise_step

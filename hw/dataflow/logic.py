@@ -30,6 +30,7 @@ OPERATIONS = {
     "shl": lambda a, n: Cat(Const(0, n), a[0][:32 - n]),
     "shr": lambda a, n: Cat(a[0][n:], Const(0, n)),           # logical
     "rotl": lambda a, n: a[0].rotate_left(n),
+    "ieq": lambda a, n: a[0] == a[1],                         # 1 bit
     "as_float": lambda a, n: a[0],                            # bit reinterpretations: wires
     "as_uint": lambda a, n: a[0],
 }

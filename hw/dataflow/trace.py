@@ -8,7 +8,8 @@ source line.
 
 Values are typed: float32, uint32 (input groups named in ``trace(..., uint32=...)``, ``as_uint``,
 integer operations) or 1-bit (comparisons). On uint32 values ``+`` is addition mod 2^32, ``^ & |``
-are bitwise, ``<<``/``>>`` shift by a constant, :func:`rotl` rotates by a constant; a Python ``int``
+are bitwise, ``==`` compares (a 1-bit result, as the float comparisons give), ``<<``/``>>`` shift by a
+constant, :func:`rotl` rotates by a constant; a Python ``int``
 or ``np.uint32`` operand of a uint32 operation is a uint32 constant. Mixing float32 and uint32 in one
 operation is a :class:`TraceError`: reinterpret the bits explicitly with :func:`as_float` /
 :func:`as_uint`. The golden model runs the same code on numpy uint32 arrays (wrapping, no warnings).
@@ -68,7 +69,7 @@ def _unsupported(what):
     def method(self, *args):
         raise TraceError(f"unsupported operation '{what}' at {_model_source()}: the datapath has "
                          "+, -, *, comparisons, &, |, ~, unary - and where() only "
-                         "(uint32: + ^ & | << >> rotl as_float lookup)")
+                         "(uint32: + ^ & | == << >> rotl as_float lookup)")
     return method
 
 
@@ -113,7 +114,7 @@ class Traced:
                 raise TraceError(f"{op} of a comparison result at {_model_source()}: use where(cond, a, b)")
         kinds = [self.graph.nodes[index].dtype for index in (a, b)]
         if kinds == ["uint32", "uint32"]:
-            raise TraceError(f"'{op}' of uint32 values at {_model_source()}: uint32 has + ^ & | << >> rotl")
+            raise TraceError(f"'{op}' of uint32 values at {_model_source()}: uint32 has + ^ & | == << >> rotl")
         if "uint32" in kinds:
             raise TraceError(f"'{op}' mixes {kinds[0]} and {kinds[1]} at {_model_source()}: "
                              "reinterpret with as_float()/as_uint()")
@@ -125,7 +126,9 @@ class Traced:
             if not self.graph.nodes[index].is_int:
                 raise TraceError(f"'{op}' mixes uint32 and {self.graph.nodes[index].dtype} at {_model_source()}: "
                                  "reinterpret with as_uint()/as_float()")
-        return Traced(self.graph, self.graph.add(op, (a, b), is_int=True, source=_model_source()))
+        is_bool = op == "ieq"
+        return Traced(self.graph, self.graph.add(op, (a, b), is_int=not is_bool, is_bool=is_bool,
+                                                 source=_model_source()))
 
     def _shift_op(self, op, amount, what):
         if not self.is_int:
@@ -161,7 +164,7 @@ class Traced:
 
     def __neg__(self):
         if self.is_int:
-            raise TraceError(f"negation of a uint32 value at {_model_source()}: uint32 has + ^ & | << >> rotl")
+            raise TraceError(f"negation of a uint32 value at {_model_source()}: uint32 has + ^ & | == << >> rotl")
         if self.is_bool:
             raise TraceError(f"negation of a comparison result at {_model_source()}: use ~")
         return Traced(self.graph, self.graph.add("neg", (self.index,), source=_model_source()))
@@ -171,7 +174,10 @@ class Traced:
     def __le__(self, o): return self._float_op("le", self.index, self._operand(o, "<="))
     def __gt__(self, o): return self._float_op("lt", self._operand(o, ">"), self.index)
     def __ge__(self, o): return self._float_op("le", self._operand(o, ">="), self.index)
-    def __eq__(self, o): return self._float_op("eq", self.index, self._operand(o, "=="))
+    def __eq__(self, o):
+        if self.is_int:
+            return self._int_op("ieq", self.index, self._operand(o, "=="))
+        return self._float_op("eq", self.index, self._operand(o, "=="))
     __hash__ = object.__hash__
 
     # 1-bit logic on comparison results; bitwise logic and constant shifts on uint32 values
@@ -228,7 +234,7 @@ def where(cond, a, b):
     """``a`` where ``cond`` holds, else ``b``: ``np.where`` on arrays, a 2-way select in hardware."""
     traced = [v for v in (cond, a, b) if isinstance(v, Traced)]
     if not traced:
-        f32 = lambda v: v if isinstance(v, np.ndarray) else np.float32(v)
+        f32 = lambda v: v if isinstance(v, (np.ndarray, np.unsignedinteger)) else np.float32(v)
         return np.where(cond, f32(a), f32(b))
     if not isinstance(cond, Traced) or not cond.is_bool:
         raise TraceError(f"where() condition must be a comparison result at {_model_source()}")

@@ -2,7 +2,7 @@
 
 ``noise(seed, batch, i, t, c)`` is a pure function of its five numbers (no state), so every stage
 can draw its own samples in any order and the host recomputes them vectorised in numpy. One
-Threefry call serves :data:`PER_CALL` = 5 channels of a step (12 bits each of its 64).
+Threefry call gives two 32-bit words, one draw each (:data:`PER_CALL` = 2 channels of a step).
 
 Counter layout (all uint32; the host checks the ranges, :func:`sample`)
 ---------------------------------------------------------------------------
@@ -12,22 +12,21 @@ Threefry    bits                   value
 key word 0  31..0                  ``seed``, 0 <= seed < 2^32
 key word 1  31..0                  ``batch``, 0 <= batch < 2^32
 counter 0   31..0                  rollout ``i``, 0 <= i < 2^32
-counter 1   31..8 | 7..0           step ``t`` (0 <= t < 2^24) | call ``j = c // 5`` (0 <= j < 2^8)
+counter 1   31..8 | 7..0           step ``t`` (0 <= t < 2^24) | call ``j = c // 2`` (0 <= j < 2^8)
 ==========  =====================  ======================================
 
-Channel ``c`` is draw ``f = c % 5`` of call ``j``; a stage with nu <= 5 inputs makes one call per
-step (``j = 0``), so c < :data:`CHANNEL_LIMIT` = 1280. Draw ``f``'s 12 bits (index bits 10..0,
-then the sign) are, in the call's output words ``(w0, w1)``:
+Channel ``c`` is word ``c % 2`` of call ``j`` (a 4-input stage makes two calls per step), so
+c < :data:`CHANNEL_LIMIT` = 512. A draw's word ``w``:
 
-====  ===========================  ========
-draw  index bits 10..0             sign
-====  ===========================  ========
-0     w0[10:0]                     w0[11]
-1     w0[22:12]                    w0[23]
-2     w1[10:0]                     w1[11]
-3     w1[22:12]                    w1[23]
-4     w1[26:24] . w0[31:24]        w1[27]
-====  ===========================  ========
+=======  ======  ===============================================================
+bits     name    use
+=======  ======  ===============================================================
+10..0    index   one of 2048 equal-probability bins of |Z|; 2047, the tail bin, is refined
+20..11   r2      with index 2047: one of 1024 equal-probability sub-bins of the tail bin;
+                 1023, its last, is refined
+30..21   r3      with index 2047 and r2 1023: one of 1024 sub-bins of that last sub-bin
+31       sign    the draw's sign bit
+=======  ======  ===============================================================
 
 Construction
 ------------
@@ -41,28 +40,33 @@ Construction
    products). Measured at 200,000 draws (``bench/noise_stats.py``'s statistics with fewer rounds):
    6 rounds leave neighbouring seeds, batches and rollouts correlated at 0.05, 7 and 8 rounds still
    some neighbours at 0.01 (5 standard errors); 20 rounds keep a wide margin.
-2. Gaussian: inversion of a 12-bit uniform by a table. The 4096 equal-probability bins of N(0, 1)
-   (edges ``Phi^-1(k / 4096)``) each map to their conditional mean ``E[Z | Z in bin]``
-   (:data:`MAGNITUDES`: the 2048 of the upper half, as float32; the lower half is their mirror, so
-   a draw is a table magnitude with a random sign bit). No float operation: one ROM read
-   (:func:`~hw.dataflow.lookup`) and the sign as bit 31. Exact properties of the distribution:
-   mean 0 (symmetric), variance 1 - 3.1e-5 (the within-bin variance is lost), KS distance 1.5e-4
-   to N(0, 1) (at the last bin, whose mean lies off its probability midpoint; half a bin, 1.2e-4,
-   is the least any 4096-value distribution reaches), and the tails end at +-:data:`TAIL_END` =
-   3.7392 (E[Z | Z > Phi^-1(4095/4096)]; a true normal exceeds it with probability 1.8e-4).
-   ``bench/noise_stats.py --designs`` compares: 10 bits (512 entries) KS 6.1e-4, tails 3.37;
-   14 bits (8192) 3.8e-5, 4.08; four 8-bit uniforms summed through a quantile table 1.3e-3 (two
-   draws per call); the plain CLT of four 16-bit uniforms 7.4e-3. Latency 27 cycles (26 Threefry,
-   1 ROM read). Hardware: the 2048 x 31-bit table (the sign column is constant) is a ROM with a
+2. Gaussian: inversion of a 32-bit uniform by one table of :data:`MAGNITUDES` (4096 float32 |z|,
+   each the conditional mean ``E[Z | Z in bin]`` of its equal-probability bin of N(0, 1)): the 2047
+   regular bins of the upper half (edges ``Phi^-1(k / 4096)``, probability 2^-12 each) at entries
+   0 .. 2046, the tail bin's 1024 sub-bins (2^-22 each) at 2048 .. 3071, the last sub-bin's 1024
+   (2^-32 each) at 3072 .. 4095; entries 2047 and 3071 (the refined bins' own means) are never
+   read. The address is ``index``, else ``2048 | r2``, else ``3072 | r3`` (two ``==`` and two
+   selects), the sign bit is ORed in: one ROM read, no float operation. Exact properties: mean 0
+   (symmetric), variance 1 - 3.4e-6 (the within-bin variance is lost; 3.1e-5 without the tail
+   levels), KS distance 1.3e-4 to N(0, 1) (half a regular bin, 1.2e-4, is the least steps of
+   2^-12 reach), and the tails end at +-:data:`TAIL_END` = 6.3834 (E[Z | Z > Phi^-1(1 - 2^-32)];
+   a true normal exceeds it with probability 8.7e-11). Reaching 6 sigma needs events of
+   probability 2^-30, so about 30 uniform bits per draw; two draws per call keeps them independent
+   (refinement bits shared with the neighbouring draws would tie a tail draw to them). The two
+   levels cost 2048 more table entries than the plain 12-bit inversion, not the 2^20 of one flat
+   table of the same tail. ``bench/noise_stats.py --designs`` compares the alternatives: 10, 12 and
+   14-bit inversion without refinement (tails 3.37, 3.74, 4.08), four 8-bit uniforms summed through
+   a quantile table, the plain CLT of four 16-bit uniforms. Latency 27 cycles (26 Threefry, 1 ROM
+   read). Hardware: the 4096 x 31-bit table (the sign column is constant) is a ROM with a
    synchronous read port, two lookups per copy (dual-port block RAM), so a 4-channel stage holds two
-   copies: 4 RAMB36 on the xcu55c, no float core and no DSP in the generator.
+   copies and makes two Threefry calls; no float core and no DSP in the generator.
 """
 
 from statistics import NormalDist
 
 import numpy as np
 
-from hw.dataflow import as_float, lookup, rotl
+from hw.dataflow import as_float, lookup, rotl, where
 
 __all__ = ["threefry2x32", "gaussian", "noise", "noise_step", "sample", "noise_stage", "NOISE_INPUTS",
            "TAIL_END", "MAGNITUDES", "PER_CALL", "STEP_LIMIT", "CHANNEL_LIMIT"]
@@ -71,27 +75,49 @@ __all__ = ["threefry2x32", "gaussian", "noise", "noise_step", "sample", "noise_s
 ROTATIONS = (13, 15, 26, 6, 17, 29, 16, 24)
 #: Skein key-schedule parity constant.
 KS_PARITY = 0x1BD11BDA
-#: Gaussian draws per Threefry call (12 bits each of its 64).
-PER_CALL = 5
+#: Gaussian draws per Threefry call: one per 32-bit output word.
+PER_CALL = 2
 STEP_LIMIT = 1 << 24               # t < 2^24 (counter 1, bits 31..8)
-CHANNEL_LIMIT = PER_CALL << 8      # c < 1280: call j = c // 5 < 2^8 (counter 1, bits 7..0)
-#: Bits of uniform per draw: 11 index bits and a sign.
-INDEX_BITS = 11
+CHANNEL_LIMIT = PER_CALL << 8      # c < 512: call j = c // 2 < 2^8 (counter 1, bits 7..0)
+#: Bits of a draw's bin index (2^11 bins of |Z|) and of each tail refinement level (2^10 sub-bins).
+INDEX_BITS, TAIL_BITS = 11, 10
+#: Table addresses of the tail bin's sub-bins and of its last sub-bin's sub-bins.
+LEVEL2, LEVEL3 = 1 << INDEX_BITS, 3 << TAIL_BITS
 
 
-def _magnitudes(index_bits=INDEX_BITS):
-    """float32 E[Z | Z in bin 2^b + k] for the upper 2^b of the 2^(b+1) equal-probability bins of
-    N(0, 1) (b = ``index_bits``): ``(phi(a_k) - phi(b_k)) * 2^(b+1)`` with the bin edges a_k, b_k."""
-    bins, normal = 2 << index_bits, NormalDist()
-    edges = [normal.inv_cdf(k / bins) for k in range(bins // 2, bins)]
-    density = [normal.pdf(e) for e in edges] + [0.0]           # phi at the edges; 0 at +inf
-    return np.array([(density[k] - density[k + 1]) * bins for k in range(bins // 2)], dtype=np.float32)
+def _bin_means(tail_probs):
+    """float64 E[Z | Z in bin] of the bins between consecutive upper-tail probabilities ``tail_probs``
+    (decreasing; edge ``z`` where P(Z > z) = q; 0 means +inf): ``(phi(a) - phi(b)) / (q_a - q_b)``."""
+    normal = NormalDist()
+    density = [normal.pdf(-normal.inv_cdf(q)) if q > 0 else 0.0 for q in tail_probs]
+    return [(density[k] - density[k + 1]) / (tail_probs[k] - tail_probs[k + 1]) for k in range(len(tail_probs) - 1)]
 
 
-#: The ROM: the 2048 bin magnitudes (float32, increasing), indexed by a draw's 11 index bits.
+def _magnitudes(index_bits=INDEX_BITS, tail_bits=TAIL_BITS):
+    """The table: the 2^b equal-probability bins of |Z| (b = ``index_bits``, 2^-(b+1) each), then,
+    with ``tail_bits`` r > 0, the last bin's 2^r sub-bins and the last sub-bin's 2^r (layout in the
+    module docstring): float32, 2^(b+1) entries (2^b without refinement)."""
+    bins, sub = 2 << index_bits, 1 << tail_bits
+    means = _bin_means([(bins // 2 - k) / bins for k in range(bins // 2 + 1)])
+    if tail_bits:
+        for scale in (1 / bins, 1 / (bins * sub)):
+            means += _bin_means([scale * (sub - k) / sub for k in range(sub + 1)])
+    return np.array(means, dtype=np.float32)
+
+
+def _entry_probabilities(index_bits=INDEX_BITS, tail_bits=TAIL_BITS):
+    """P(|Z| in each entry's bin) of :func:`_magnitudes`' table (0 for the refined bins' entries)."""
+    bins, sub = 1 << index_bits, 1 << tail_bits
+    if not tail_bits:
+        return np.full(bins, 1 / bins)
+    refined = lambda count, p: np.concatenate([np.full(count - 1, p), [0.0]])     # the last one refined
+    return np.concatenate([refined(bins, 1 / bins), refined(sub, 1 / (bins * sub)), np.full(sub, 1 / (bins * sub * sub))])
+
+
+#: The ROM: 4096 float32 |z| (module docstring), addressed by a draw's index, r2 and r3 bits.
 MAGNITUDES = _magnitudes()
 _MAGNITUDE_BITS = MAGNITUDES.view(np.uint32)
-#: |z| of the extreme draws (the last bin's conditional mean): the tails end here.
+#: |z| of the extreme draws (the last level-3 sub-bin's conditional mean): the tails end here.
 TAIL_END = float(MAGNITUDES[-1])
 
 #: The datapath's input groups: ``key`` = (seed, batch), a runtime parameter; ``ctr`` = (i, t).
@@ -118,36 +144,32 @@ def threefry2x32(k0, k1, x0, x1, rounds=20):
     return x0, x1
 
 
-def gaussian(w0, w1, f):
-    """Draw ``f`` (0 .. 4) of a Threefry call's words ``(w0, w1)``: float32 N(0, 1), module docstring.
+def gaussian(w):
+    """The float32 N(0, 1) draw of one 32-bit word ``w`` (layout in the module docstring).
 
-    The table reads the low 11 bits of ``index`` (:func:`~hw.dataflow.lookup` is mod its length);
-    the sign bit is shifted to bit 31 (the constant shifts are wires).
+    uint32 numpy arrays or scalars (golden) or a traced uint32 (RTL): masks and shifts are wires,
+    the two tail tests 11- and 10-bit ANDs, then two selects of the ROM address and one read.
     """
-    if f < 4:
-        w, shift = (w0, w1)[f // 2], 12 * (f % 2)
-        index = w >> shift if shift else w
-        sign = (w >> (shift + INDEX_BITS)) << 31
-    elif f == 4:
-        index = (w0 >> 24) | ((w1 >> 24) << 8)
-        sign = (w1 >> 27) << 31
-    else:
-        raise ValueError(f"draw {f!r} of a Threefry call; a call has draws 0 .. {PER_CALL - 1}")
-    return as_float(lookup(_MAGNITUDE_BITS, index) | sign)
+    index = w & (LEVEL2 - 1)
+    r2 = (w >> INDEX_BITS) & ((1 << TAIL_BITS) - 1)
+    r3 = (w >> (INDEX_BITS + TAIL_BITS)) & ((1 << TAIL_BITS) - 1)
+    tail = where(r2 == (1 << TAIL_BITS) - 1, r3 | LEVEL3, r2 | LEVEL2)
+    address = where(index == LEVEL2 - 1, tail, index)
+    return as_float(lookup(_MAGNITUDE_BITS, address) | (w & 0x80000000))
 
 
 def noise_step(seed, batch, i, t, nu):
     """The ``nu`` draws of (seed, batch, i, t), channels c = 0 .. nu-1: a list of float32 values.
 
-    ``ceil(nu / 5)`` Threefry calls (one for nu <= 5). uint32 numpy arrays (golden) or traced
-    values (RTL); ``nu`` a Python int, 1 .. :data:`CHANNEL_LIMIT`.
+    ``ceil(nu / 2)`` Threefry calls. uint32 numpy arrays (golden) or traced values (RTL); ``nu`` a
+    Python int, 1 .. :data:`CHANNEL_LIMIT`.
     """
     if isinstance(nu, bool) or not isinstance(nu, int) or not 1 <= nu <= CHANNEL_LIMIT:
         raise ValueError(f"channel count nu must be an integer in 1..{CHANNEL_LIMIT}, not {nu!r}")
     draws = []
     for j in range(-(-nu // PER_CALL)):
-        w0, w1 = threefry2x32(seed, batch, i, (t << 8) | j)
-        draws += [gaussian(w0, w1, f) for f in range(min(PER_CALL, nu - j * PER_CALL))]
+        words = threefry2x32(seed, batch, i, (t << 8) | j)
+        draws += [gaussian(w) for w in words[:nu - j * PER_CALL]]
     return draws
 
 
@@ -155,20 +177,19 @@ def noise(seed, batch, i, t, c):
     """One N(0, 1) float32 draw per (seed, batch, i, t, c): uint32 numpy arrays (broadcast), layout
     in the module docstring. The same draws as :func:`noise_step` (which the datapaths use)."""
     w0, w1 = threefry2x32(seed, batch, i, (t << 8) | (c // PER_CALL))
-    f = np.asarray(c % PER_CALL, dtype=np.intp)
-    return np.choose(f, [gaussian(w0, w1, k) for k in range(PER_CALL)])
+    return gaussian(np.where(c % PER_CALL == 0, w0, w1))
 
 
 def noise_stage(key, ctr):
     """The generator as a datapath function: ``key`` = [seed, batch], ``ctr`` = [i, t] (uint32).
 
-    Outputs ``z`` (the 5 float32 draws of one call, channels c = 0 .. 4) and ``bits`` (the two
-    Threefry words, for bit-exact checks).
+    Outputs ``z`` (the 2 float32 draws of call j = 0, channels c = 0, 1) and ``bits`` (the two
+    Threefry words they are made of, for bit-exact checks).
     """
     seed, batch = key
     i, t = ctr
-    w0, w1 = threefry2x32(seed, batch, i, t << 8)
-    return {"z": [gaussian(w0, w1, f) for f in range(PER_CALL)], "bits": [w0, w1]}
+    words = threefry2x32(seed, batch, i, t << 8)
+    return {"z": [gaussian(w) for w in words], "bits": list(words)}
 
 
 def _checked(name, value, limit):

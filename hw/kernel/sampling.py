@@ -2,7 +2,7 @@
 
 The sampled input of rollout ``i`` at step ``t``, channel ``c`` is
 
-    eps = noise(seed, batch, i, t, c)                 (:mod:`hw.kernel.noise`; one call, all channels)
+    eps = noise(seed, batch, i, t, c)                 (:mod:`hw.kernel.noise`; a Threefry call per 2 channels)
     v   = nominal[t][c] + sigma[c] * eps              (float32 mul, then float32 add)
     v   = where(v < u_min[c], u_min[c], v)            (clip by compare and select)
     u   = where(u_max[c] < v, u_max[c], v)
