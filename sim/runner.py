@@ -62,14 +62,23 @@ def verilator_env():
     os.environ["PATH"] = f"{root / 'bin'}{os.pathsep}{os.environ.get('PATH', '')}"
 
 
+#: make variables of the cocotb builds: the model's C++ at -O0 instead of verilated.mk's -Os. The
+#: testbenches run few cycles, so compile time dominates: the (1, 4, 2) on-chip averaging array's
+#: test took 98.8 s from a cold build at -Os and 75.5 s at -O0, its simulation alone 13.4 s and
+#: 17.2 s. Flights build their own executable at -Os (:func:`build_executable`).
+COCOTB_MAKE_VARIABLES = ("OPT_FAST=-O0", "OPT_SLOW=-O0", "OPT_GLOBAL=-O0")
+
+
 class _LeanVerilator(Verilator):
     """cocotb's Verilator runner without ``--public-flat-rw``, which makes every internal signal
-    VPI-visible and the model about 6x slower; only the top module's ports are made public, by a
-    control file, which is all the testbenches touch."""
+    VPI-visible and the model about 6x slower (only the top module's ports are made public, by a
+    control file, which is all the testbenches touch), and with :data:`COCOTB_MAKE_VARIABLES` on
+    its make command."""
 
     def _build_command(self):
         cmds = super()._build_command()
         cmds[0] = [arg for arg in cmds[0] if arg != "--public-flat-rw"]
+        cmds[-1] = [*cmds[-1], *COCOTB_MAKE_VARIABLES]
         return cmds
 
 

@@ -19,14 +19,17 @@ from sim.engines import RTLEngine
 pytestmark = pytest.mark.xdist_group("array_p2_h6_s3")   # beside test_array.py's tests of this shape
 
 # The array of tests/test_array.py (P = 2, H = 6, S = 3, NMAX = 64), so no extra build.
-SMALL_ARRAY = ["rollouts=64", "horizon=6", "array.pipelines=2", "array.stage_size=3"]
+SMALL_ARRAY = ["horizon=6", "array.pipelines=2", "array.stage_size=3"]
+NMAX = 64
 
 
-@pytest.mark.parametrize("simulator, steps", [("verilator", 30), ("icarus", 3)])
-def test_rtl_and_golden_fly_identically(simulator, steps, record_property):
+# Icarus flies N = 8 of the NMAX = 64 array: 7.3 s of Icarus per control step (about 43 s at N = 64).
+@pytest.mark.parametrize("simulator, steps, rollouts", [("verilator", 30, NMAX), ("icarus", 3, 8)])
+def test_rtl_and_golden_fly_identically(simulator, steps, rollouts, record_property):
     mismatch = ["plant.mass_scale=1.1", "plant.force_n=[0.3,0,0]", "observer.gain=0.3"]   # dv_ext != 0 on the chip
-    scenario = load_scenario("obstacle", parse_overrides(SMALL_ARRAY + mismatch + [f"duration_s={steps * 0.02:.2f}"]))
-    cfg = scenario.array_config()
+    scenario = load_scenario("obstacle", parse_overrides(SMALL_ARRAY + mismatch + [f"rollouts={rollouts}",
+                                                                                   f"duration_s={steps * 0.02:.2f}"]))
+    cfg = replace(scenario.array_config(), max_rollouts=NMAX)
     flights = {}
     for name in ("golden", simulator):
         with (open_engine(name, cfg) if name == "golden" else RTLEngine(cfg, simulator)) as engine:
@@ -38,7 +41,7 @@ def test_rtl_and_golden_fly_identically(simulator, steps, record_property):
     assert golden.fine_positions.tobytes() == rtl.fine_positions.tobytes()
     assert np.linalg.norm(np.diff(golden.states[:, :3], axis=0), axis=1).sum() > 0   # it really flew
     assert np.abs(golden.disturbance_m_s2[-1]).min() > 0 and golden.disturbance_m_s2.tobytes() == rtl.disturbance_m_s2.tobytes()
-    record_property("vectors", (f"closed-loop steps on {simulator}", steps))
+    record_property("vectors", (f"closed-loop steps on {simulator}, N = {rollouts}", steps))
 
 
 HEAVY = QuadrotorParams(mass_kg=0.816)           # 20 % heavier than the default Hummingbird

@@ -38,8 +38,9 @@ def test_icarus_evaluates_combinational_blocks_at_time_zero(tmp_path):
 def test_verilator_builds_without_public_flat_rw(tmp_path, monkeypatch):
     """sim.runner's Verilator runner overrides cocotb's private ``_build_command`` to drop
     ``--public-flat-rw`` (every internal signal VPI-visible: a model about 6x slower) and makes only the
-    top's ports public through a control file. This pins the upstream behaviour it relies on: cocotb's
-    command has the flag (else the override is obsolete), the override's has not, and both run through
+    top's ports public through a control file, and appends the -O0 make variables to the last command.
+    This pins the upstream behaviour it relies on: cocotb's command has the flag (else the override is
+    obsolete), the override's has not, the last command is make on Vtop.mk, and both run through
     ``_execute``; a cocotb release that changes any of these fails here, not in a slow simulation."""
     from cocotb_tools.runner import Verilator
 
@@ -57,5 +58,9 @@ def test_verilator_builds_without_public_flat_rw(tmp_path, monkeypatch):
     lean, cocotb = seen[runner_module._LeanVerilator][0], seen[Verilator][0]
     assert "--public-flat-rw" in cocotb and "--vpi" in cocotb
     assert "--public-flat-rw" not in lean and "--vpi" in lean
+    make, upstream_make = seen[runner_module._LeanVerilator][-1], seen[Verilator][-1]
+    assert make[0] == upstream_make[0] == "make" and "Vtop.mk" in upstream_make
+    named = lambda cmd, folder: [arg.replace(str(tmp_path / folder), "BUILD") for arg in cmd]
+    assert named(make, "lean") == named(upstream_make, "upstream") + list(runner_module.COCOTB_MAKE_VARIABLES)
     control = str(tmp_path / "lean" / "public_top.vlt")
     assert control in lean and 'public_flat_rw -module "held_mux"' in (tmp_path / "lean" / "public_top.vlt").read_text()
