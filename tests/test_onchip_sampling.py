@@ -254,17 +254,18 @@ def test_native_driver_replies_as_the_cocotb_bridge(onchip_engines, record_prope
 
 
 @RTL
-@pytest.mark.parametrize("simulator, steps, averaging", [("verilator", 30, "host"), ("verilator", 30, "onchip"),
-                                                         ("icarus", 3, "onchip")])
-def test_onchip_closed_loop_rtl_and_golden_fly_identically(onchip_engines, simulator, steps, averaging,
+@pytest.mark.parametrize("simulator, steps, averaging, rollouts", [("verilator", 30, "host", 16), ("verilator", 30, "onchip", 16),
+                                                                   ("icarus", 3, "onchip", 4)])
+def test_onchip_closed_loop_rtl_and_golden_fly_identically(onchip_engines, simulator, steps, averaging, rollouts,
                                                            record_property):
     """On-chip sampling, the host averaging the reconstructed inputs (float64) or the chip averaging
     (float32, u* read back): RTL and golden fly byte-identically, and differently from the other way.
-    On Verilator the array is driven from C++, as every flight on Verilator is (``open_engine``)."""
-    duration = [f"duration_s={steps * 0.02:.2f}"]
+    On Verilator the array is driven from C++, as every flight on Verilator is (``open_engine``);
+    Icarus flies N = 4 of the NMAX = 16 array (its cocotb bridge runs it at 40 cycles/s)."""
+    duration = [f"duration_s={steps * 0.02:.2f}", f"rollouts={rollouts}"]
     scenario = load_scenario("obstacle", parse_overrides(SMALL_ARRAY + duration +
                                                          (ON_CHIP_AVERAGING if averaging == "onchip" else [])))
-    cfg = scenario.array_config()
+    cfg = replace(scenario.array_config(), max_rollouts=SHAPE_A.max_rollouts)
     assert replace(cfg, averaging="onchip") == SHAPE_A               # the RTL: the same array with the unit
     golden = fly(scenario, open_engine("golden", cfg), progress=False)
     rtl = fly(scenario, onchip_engines(SHAPE_A, simulator, "native" if simulator == "verilator" else "cocotb"),
