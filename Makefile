@@ -93,11 +93,12 @@ soak: $(STAMP)
 	$(BIN)/python bench/soak_fp.py --pairs $(SOAK_PAIRS) $(if $(SOAK_OPS),--ops $(SOAK_OPS))
 
 ## noise-stats: the on-chip noise generator's statistics, RTL vs golden and area (not in make test)
-# The candidate constructions' exact properties, statistics of 10^7 draws (numpy golden), 10^6
-# counters RTL vs golden on Verilator and 10^5 on Icarus, its Yosys area and a stage's 4-channel sampler's.
+# The candidate constructions' exact properties, statistics and tail counts of 10^8 draws (numpy
+# golden), 10^6 counters RTL vs golden on Verilator and 10^5 on Icarus, its Yosys area and a stage's
+# 4-channel sampler's.
 noise-stats: $(STAMP)
 	$(BIN)/python bench/noise_stats.py --designs
-	$(BIN)/python bench/noise_stats.py
+	$(BIN)/python bench/noise_stats.py --draws 100000000
 	$(BIN)/python bench/noise_stats.py --rtl 1000000
 	$(BIN)/python bench/noise_stats.py --rtl 100000 --simulator icarus
 	$(BIN)/python bench/noise_stats.py --synth

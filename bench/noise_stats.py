@@ -124,13 +124,19 @@ def table(stats):
              "| statistic | value | bound | |", "|---|---:|---:|---|"]
     lines += [f"| {name} | {value:.2e} | {bound:.0e} | {'ok' if value <= bound else 'FAIL'} |"
               for name, value, bound in rows]
+    # Against the table's exact law (its bins straddle k: at k = 3 a bin is 2.4e-4 of probability),
+    # and beside N(0, 1)'s, which the table follows to within a bin.
+    from hw.kernel.noise import MAGNITUDES, _entry_probabilities
+    probs = _entry_probabilities()
     tails_ok = True
-    lines += ["", "| tail | draws beyond | N(0, 1) expects | within 5 sd + 1 |", "|---|---:|---:|---|"]
+    lines += ["", "| tail | draws beyond | the table's law expects | N(0, 1) expects | within 5 sd + 1 of the table's |",
+              "|---|---:|---:|---:|---|"]
     for k, count in stats["beyond"].items():
-        expected = stats["draws"] * 2 * (1 - NormalDist().cdf(k))
+        expected = stats["draws"] * probs[MAGNITUDES > k].sum()
         ok = abs(count - expected) <= 5 * np.sqrt(expected) + 1
         tails_ok &= ok
-        lines.append(f"| \\|z\\| > {k} | {count:,} | {expected:,.1f} | {'ok' if ok else 'FAIL'} |")
+        lines.append(f"| \\|z\\| > {k} | {count:,} | {expected:,.1f} | "
+                     f"{stats['draws'] * 2 * (1 - NormalDist().cdf(k)):,.1f} | {'ok' if ok else 'FAIL'} |")
     return lines, tails_ok and all(value <= bound for _, value, bound in rows)
 
 

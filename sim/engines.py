@@ -12,6 +12,7 @@ and same bits as the golden engine; the RTL is built from the configuration's mo
 :meth:`RTLEngine.mppi_step`, the whole MPPI iteration on the chip, with the golden engine's bits.
 """
 
+import functools
 import json
 import secrets
 import tempfile
@@ -46,9 +47,16 @@ BUSES = ("native", "axi")
 DRIVERS = ("cocotb", "native")
 
 
+@functools.lru_cache(maxsize=4)
+def _elaborated(cfg):
+    """:func:`~hw.rollout.build_array` of ``cfg``, once per process: elaborating and emitting an array
+    takes 10-20 s, and a test module opens several engines on one configuration."""
+    return build_array(cfg)
+
+
 def _array_verilog(cfg):
     """The array for ``cfg`` and its Verilog files (one per distinct module, under ``build/verilog/array``)."""
-    design = build_array(cfg)
+    design = _elaborated(cfg)
     return design, design.library.write(BUILD_ROOT / "verilog" / "array" / cfg.tag)
 
 

@@ -13,7 +13,9 @@ assert_no_flush_to_zero()
 MODELS = {"quadrotor": Quadrotor(), "double_integrator": DoubleIntegrator()}
 # 2,000 quadrotor vectors on Verilator: each row reaches every core of the datapath, whose cores
 # alone get 2e5 pairs per op and a 1e8 soak (tests/test_fp.py, bench/soak.py); 10,000 took 1.8 s more.
-COUNTS = {("quadrotor", "verilator"): 2_000, ("quadrotor", "icarus"): 1_000,
+# Icarus (its 4-state semantics, not more coverage) runs the quadrotor rollout stage at 23 vectors/s:
+# 300 vectors take 15 s, 1,000 took 44 s.
+COUNTS = {("quadrotor", "verilator"): 2_000, ("quadrotor", "icarus"): 300,
           ("double_integrator", "verilator"): 2_000, ("double_integrator", "icarus"): 500}
 
 
