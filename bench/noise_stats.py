@@ -18,8 +18,8 @@ context, ``--seeds``): LUT4, DP16KD, MULT18 and fmax.
 
 ``--designs`` instead prints the exact distribution properties (no sampling) of the Gaussian
 constructions considered: table inversion of a b-bit uniform (b = 10, 12, 14), the 12-bit one with
-two 10-bit tail levels (the generator's), the sum of four 8-bit uniforms through a quantile table, the plain CLT of four 16-bit uniforms:
-the numbers behind ``hw.kernel.noise``'s choice.
+two 10-bit tail levels (the generator's), the sum of four 8-bit uniforms through a quantile table,
+the plain CLT of four 16-bit uniforms: the numbers behind ``hw.kernel.noise``'s choice.
 
 ``--rtl N`` instead streams N counters (2 draws each) through the generator's datapath on
 ``--simulator`` (default Verilator) and compares every output bit-exact with the golden model.
@@ -126,8 +126,8 @@ def table(stats):
               for name, value, bound in rows]
     # Against the table's exact law (its bins straddle k: at k = 3 a bin is 2.4e-4 of probability),
     # and beside N(0, 1)'s, which the table follows to within a bin.
-    from hw.kernel.noise import MAGNITUDES, _entry_probabilities
-    probs = _entry_probabilities()
+    from hw.kernel.noise import MAGNITUDES, _table
+    probs = _table()[1]
     tails_ok = True
     lines += ["", "| tail | draws beyond | the table's law expects | N(0, 1) expects | within 5 sd + 1 of the table's |",
               "|---|---:|---:|---:|---|"]
@@ -154,13 +154,13 @@ def _discrete_properties(values, probs):
 def design_lines():
     """Exact properties of the candidate Gaussian constructions (module docstring): markdown lines."""
     from math import comb
-    from hw.kernel.noise import TAIL_BITS, _entry_probabilities, _magnitudes
+    from hw.kernel.noise import TAIL_BITS, _table
     normal = NormalDist()
     lines = ["| construction | uniform bits per draw | draws per Threefry call | table | KS distance | variance - 1 | tails end at |",
              "|---|---:|---:|---|---:|---:|---:|"]
     for bits, tail_bits in ((10, 0), (12, 0), (14, 0), (12, TAIL_BITS)):
-        m = _magnitudes(bits - 1, tail_bits).astype(np.float64)
-        p = _entry_probabilities(bits - 1, tail_bits) / 2
+        m, p = _table(bits - 1, tail_bits)
+        m, p = m.astype(np.float64), p / 2
         ks, var, tail = _discrete_properties(np.concatenate([-m, m]), np.concatenate([p, p]))
         name = (f"inversion, 2^{bits} bin means, two 2^{tail_bits}-bin tail levels (chosen)" if tail_bits
                 else f"inversion, 2^{bits} bin means")

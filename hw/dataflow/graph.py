@@ -12,12 +12,13 @@ CORE_OPS = FLOAT_OPS + COMPARE_OPS
 LOGIC_OPS = ("neg", "and", "or", "not", "where")
 #: uint32 operations, plain logic without a float core (``value``: the constant shift or rotate
 #: amount, 1..31): ``iadd`` (mod 2^32), ``xor``, ``iand``, ``ior``, ``shl``, ``shr`` (logical),
-#: ``rotl``, ``ieq`` (uint32 equality, a 1-bit result), and the bit reinterpretations ``as_float`` (uint32 -> float32) and ``as_uint``
-#: (float32 -> uint32), which are wires. Constant shifts and rotates are wires too; ``xor``/``iand``/
-#: ``ior`` are one LUT level, ``ieq`` a 32-bit AND reduction. ``where`` also selects between two uint32 values. ``rom`` reads a
-#: constant table (``value``: its entries as a tuple of uint32 bit patterns, a power-of-two count
-#: ``2^k``; ``is_int``: uint32 entries, else float32) at the low ``k`` bits of its uint32 operand:
-#: a ROM with a synchronous read port (:func:`~hw.dataflow.trace.lookup`).
+#: ``rotl``, ``ieq`` (uint32 equality, a 1-bit result), and the bit reinterpretations ``as_float``
+#: (uint32 -> float32) and ``as_uint`` (float32 -> uint32), which are wires. Constant shifts and
+#: rotates are wires too; ``xor``/``iand``/``ior`` are one LUT level, ``ieq`` an AND reduction.
+#: ``where`` also selects between two uint32 values. ``rom`` reads a constant table (``value``: its
+#: entries as a tuple of uint32 bit patterns, a power-of-two count ``2^k``; ``is_int``: uint32
+#: entries, else float32) at the low ``k`` bits of its uint32 operand: a ROM with a synchronous read
+#: port (:func:`~hw.dataflow.trace.lookup`).
 INT_OPS = ("iadd", "xor", "iand", "ior", "shl", "shr", "rotl", "ieq", "as_float", "as_uint", "rom")
 #: Cycles of the integer operations that are registered (the rest take none): a 32-bit adder
 #: ends in a register, so a chain of ARX rounds is one adder plus one XOR per cycle; a ROM's read

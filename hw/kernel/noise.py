@@ -93,29 +93,24 @@ def _bin_means(tail_probs):
     return [(density[k] - density[k + 1]) / (tail_probs[k] - tail_probs[k + 1]) for k in range(len(tail_probs) - 1)]
 
 
-def _magnitudes(index_bits=INDEX_BITS, tail_bits=TAIL_BITS):
-    """The table: the 2^b equal-probability bins of |Z| (b = ``index_bits``, 2^-(b+1) each), then,
-    with ``tail_bits`` r > 0, the last bin's 2^r sub-bins and the last sub-bin's 2^r (layout in the
-    module docstring): float32, 2^(b+1) entries (2^b without refinement)."""
-    bins, sub = 2 << index_bits, 1 << tail_bits
-    means = _bin_means([(bins // 2 - k) / bins for k in range(bins // 2 + 1)])
-    if tail_bits:
-        for scale in (1 / bins, 1 / (bins * sub)):
-            means += _bin_means([scale * (sub - k) / sub for k in range(sub + 1)])
-    return np.array(means, dtype=np.float32)
-
-
-def _entry_probabilities(index_bits=INDEX_BITS, tail_bits=TAIL_BITS):
-    """P(|Z| in each entry's bin) of :func:`_magnitudes`' table (0 for the refined bins' entries)."""
+def _table(index_bits=INDEX_BITS, tail_bits=TAIL_BITS):
+    """The table and its law: float32 |z| means and float64 P(|Z| in each entry's bin). The 2^b
+    equal-probability bins of |Z| (b = ``index_bits``), then, with ``tail_bits`` r > 0, the last
+    bin's 2^r sub-bins and the last sub-bin's 2^r (layout in the module docstring; a refined bin's
+    own entry has probability 0): 2^b + 2^(r+1) entries, 2^b without refinement."""
     bins, sub = 1 << index_bits, 1 << tail_bits
-    if not tail_bits:
-        return np.full(bins, 1 / bins)
-    refined = lambda count, p: np.concatenate([np.full(count - 1, p), [0.0]])     # the last one refined
-    return np.concatenate([refined(bins, 1 / bins), refined(sub, 1 / (bins * sub)), np.full(sub, 1 / (bins * sub * sub))])
+    levels = [[(bins - k) / (2 * bins) for k in range(bins + 1)]]            # upper-tail probabilities
+    if tail_bits:
+        levels += [[scale * (sub - k) / sub for k in range(sub + 1)] for scale in (1 / (2 * bins), 1 / (2 * bins * sub))]
+    means, probs = [], []
+    for level, q in enumerate(levels):
+        means += _bin_means(q)
+        probs += [2 * (q[k] - q[k + 1]) for k in range(len(q) - 2)] + [0.0 if level < len(levels) - 1 else 2 * q[-2]]
+    return np.array(means, dtype=np.float32), np.array(probs)
 
 
 #: The ROM: 4096 float32 |z| (module docstring), addressed by a draw's index, r2 and r3 bits.
-MAGNITUDES = _magnitudes()
+MAGNITUDES = _table()[0]
 _MAGNITUDE_BITS = MAGNITUDES.view(np.uint32)
 #: |z| of the extreme draws (the last level-3 sub-bin's conditional mean): the tails end here.
 TAIL_END = float(MAGNITUDES[-1])
