@@ -23,6 +23,7 @@ from hw.mppi.weights import WEIGHTINGS as CHIP_WEIGHTINGS, check_weighting
 
 from .mppi import (AVERAGING_MODES, CostParams, DisturbanceObserver, MPPIConfig, ReferenceIntegrator, SAMPLING_MODES,
                    WEIGHTINGS)
+from .mppi.smoothing import savitzky_golay_coefficients
 from .plant import PlantConfig
 
 __all__ = ["FIELDS", "field_default", "Scenario", "load_scenario", "parse_overrides", "scenario_path", "SCENARIO_DIR"]
@@ -70,6 +71,9 @@ FIELDS = {
     "observer.gain": ("float", 0.0, "nonneg", "disturbance observer: share of the velocity residual taken per "
                       "control period, <= 1 (0: off; host.mppi.disturbance)"),
     "observer.limit_m_s2": ("float", 3.0, "nonneg", "largest disturbance estimate per axis (m/s^2)"),
+    "smoothing.window": ("int", 1, "pos", "Savitzky-Golay window over the averaged sequence, odd (1: off; "
+                         "host.mppi.smoothing)"),
+    "smoothing.order": ("int", 0, "nonneg", "degree of the Savitzky-Golay fit, below smoothing.window"),
     "guide.clearance_m": ("float", 0.0, "nonneg", "detour waypoints this far outside the obstacle's cost box (m; 0: off; host.mppi.guide)"),
     "array.pipelines": ("int", 2, "pos", "P of the RTL array (RTL engines)"),
     "array.stage_size": ("int", 5, "pos", "S of the RTL array; must divide horizon"),
@@ -213,7 +217,8 @@ class Scenario:
         return MPPIConfig(rollouts=self["rollouts"], horizon=self["horizon"], sigma=self["sigma"],
                           sampling=self["sampling"], weighting=self["weighting"], h=self["h"],
                           lam=self["lambda"], seed=self["seed"], sampling_source=self["sampling_source"],
-                          correlation=self["sampling_correlation"], averaging=self["averaging"])
+                          correlation=self["sampling_correlation"], averaging=self["averaging"],
+                          smoothing_window=self["smoothing.window"], smoothing_order=self["smoothing.order"])
 
     def reference_integrator(self):
         """:class:`ReferenceIntegrator` of the ``integral.*`` fields (gain 0: the reference stays the target)."""
@@ -287,6 +292,11 @@ def _check_together(v):
     if not v["observer.gain"] <= 1.0:
         raise ValueError(f"scenario field 'observer.gain' must be at most 1 (the whole residual per period), "
                          f"not {v['observer.gain']!r}")
+    try:
+        savitzky_golay_coefficients(v["smoothing.window"], v["smoothing.order"])
+    except ValueError as error:
+        key = "smoothing.window" if v["smoothing.window"] % 2 == 0 else "smoothing.order"
+        raise ValueError(f"scenario field {key!r}: {error}") from None
     if not v["sampling_correlation"] < 1.0:
         raise ValueError(f"scenario field 'sampling_correlation' must be below 1, not {v['sampling_correlation']!r}")
     if (v["obstacle.lo"] is None) != (v["obstacle.hi"] is None):

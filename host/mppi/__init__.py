@@ -7,8 +7,9 @@ from .guide import detour_reference, segment_hits_box
 from .integral import ReferenceIntegrator
 from .onchip import SamplingParams, onchip_inputs
 from .sampling import SAMPLING_MODES, nominal_sequence, sample_inputs
+from .smoothing import SequenceSmoother, savitzky_golay_coefficients
 from .weights import WEIGHTINGS, rollout_weights, weighted_sequence
 
 __all__ = ["AVERAGING_MODES", "CostParams", "NO_BOX", "MPPIConfig", "MPPIController", "StepInfo", "ReferenceIntegrator", "DisturbanceObserver", "detour_reference",
            "segment_hits_box", "SamplingParams", "onchip_inputs", "SAMPLING_MODES",
-           "nominal_sequence", "sample_inputs", "WEIGHTINGS", "rollout_weights", "weighted_sequence"]
+           "nominal_sequence", "sample_inputs", "SequenceSmoother", "savitzky_golay_coefficients", "WEIGHTINGS", "rollout_weights", "weighted_sequence"]

@@ -24,6 +24,7 @@ from hw.mppi.weights import WEIGHTINGS as CHIP_WEIGHTINGS, check_weighting
 
 from .onchip import SamplingParams, onchip_inputs
 from .sampling import SAMPLING_MODES, nominal_sequence, sample_inputs
+from .smoothing import SequenceSmoother, savitzky_golay_coefficients
 from .weights import WEIGHTINGS, rollout_weights, weighted_sequence
 
 __all__ = ["AVERAGING_MODES", "MPPIConfig", "MPPIController", "StepInfo"]
@@ -68,6 +69,8 @@ class MPPIConfig:
     sampling_source: str = "host"
     correlation: float = 0.0
     averaging: str = "host"
+    smoothing_window: int = 1
+    smoothing_order: int = 0
 
     def __post_init__(self):
         if self.sampling_source not in SAMPLING_SOURCES:
@@ -92,6 +95,7 @@ class MPPIConfig:
         if self.correlation and self.sampling_source == "onchip":
             raise ValueError(f"MPPIConfig correlation {self.correlation!r} needs host sampling: the on-chip "
                              "generator draws white noise only")
+        savitzky_golay_coefficients(self.smoothing_window, self.smoothing_order)     # ValueError naming the value
         if self.averaging not in AVERAGING_MODES:
             raise ValueError(f"MPPIConfig averaging {self.averaging!r} unknown; expected one of {AVERAGING_MODES}")
         if self.averaging == "onchip":
@@ -136,7 +140,7 @@ class MPPIController:
     Attributes
     ----------
     u_current : (4,) the last command (the paper's "current input" v).
-    u_star : (H, 4) the last averaged sequence (the ``standard`` warm start).
+    u_star : (H, 4) the last averaged sequence after smoothing (the ``standard`` warm start).
     nonfinite_costs : non-finite J seen so far.   batches_without_finite_cost : batches that had none.
     batch : the number of the next batch (on-chip sampling: the generator's batch word).
     """
@@ -151,6 +155,7 @@ class MPPIController:
         hover = np.array([vehicle.hover_thrust_n, 0.0, 0.0, 0.0])
         self.u_current = hover
         self.u_star = np.tile(hover, (config.horizon, 1))
+        self.smoother = SequenceSmoother(config.smoothing_window, config.smoothing_order, hover)
         self.nonfinite_costs = 0
         self.batches_without_finite_cost = 0
         self.batch = 0
@@ -190,8 +195,8 @@ class MPPIController:
     def step_onchip_average(self, x0):
         """One control step with on-chip averaging: ``engine.mppi_step`` gives u*; returns :class:`StepInfo`.
 
-        The engine gets x0, the nominal, the sampling parameters and n; u* (float32) becomes the
-        sequence (float64) and u*[0] the command. ``finite == 0`` keeps the previous command and
+        The engine gets x0, the nominal, the sampling parameters and n; u* (float32), as float64
+        and smoothed, becomes the sequence and its step 0 the command. ``finite == 0`` keeps the previous command and
         sequence, as :meth:`update` does.
         """
         cfg = self.config
@@ -209,8 +214,9 @@ class MPPIController:
         nan = float("nan")
         if finite == 0:
             self.batches_without_finite_cost += 1
+            self.smoother.keep(self.u_current)
             return StepInfo(self.u_current.copy(), self.u_star.copy(), nan, nan, nan, nonfinite, True, nan)
-        self.u_star = u_star.astype(np.float64)
+        self.u_star = self.smoother.smooth(u_star.astype(np.float64))
         self.u_current = self.u_star[0].copy()
         return StepInfo(self.u_current.copy(), self.u_star.copy(), float(res.j_min), float(res.j_max), nan,
                         nonfinite, False, nan)
@@ -227,9 +233,10 @@ class MPPIController:
         w = rollout_weights(costs, cfg.weighting, h=cfg.h, lam=cfg.lam)
         if w is None:
             self.batches_without_finite_cost += 1
+            self.smoother.keep(self.u_current)
             nan = float("nan")
             return StepInfo(self.u_current.copy(), self.u_star.copy(), nan, nan, nan, nonfinite, True, nan)
-        self.u_star = weighted_sequence(w, u_seq)
+        self.u_star = self.smoother.smooth(weighted_sequence(w, u_seq))
         self.u_current = self.u_star[0].copy()
         j = costs[finite].astype(np.float64)
         return StepInfo(self.u_current.copy(), self.u_star.copy(), float(j.min()), float(j.max()),
