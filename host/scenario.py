@@ -73,7 +73,7 @@ FIELDS = {
     "observer.limit_m_s2": ("float", 3.0, "nonneg", "largest disturbance estimate per axis (m/s^2)"),
     "smoothing.window": ("int", 1, "pos", "Savitzky-Golay window over the averaged sequence, odd (1: off; "
                          "host.mppi.smoothing)"),
-    "smoothing.order": ("int", 0, "nonneg", "degree of the Savitzky-Golay fit, below smoothing.window"),
+    "smoothing.order": ("int", 0, "nonneg", "degree of the Savitzky-Golay fit, below smoothing.window (unless that is 1)"),
     "guide.clearance_m": ("float", 0.0, "nonneg", "detour waypoints this far outside the obstacle's cost box (m; 0: off; host.mppi.guide)"),
     "array.pipelines": ("int", 2, "pos", "P of the RTL array (RTL engines)"),
     "array.stage_size": ("int", 5, "pos", "S of the RTL array; must divide horizon"),

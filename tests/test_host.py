@@ -197,7 +197,7 @@ def test_segment_box_intersection():
 
 
 def test_detour_reference_goes_round_the_wall():
-    """The obstacle scenario's cost box: x [0.025, 0.475], y and z [-0.17, 0.67]; target beyond it."""
+    """The obstacle scenario's cost box without its margin: x [0.025, 0.475], y and z [-0.17, 0.67]; target beyond it."""
     lo, hi, target = (0.025, -0.17, -0.17), (0.475, 0.67, 0.67), (0.5, 0.5, 0.5)
     assert detour_reference((0.0, 0.3, 0.2), target, lo, hi, 0.1).tolist() == [0.0, 0.77, 0.2]   # sideways first
     assert detour_reference((0.0, 0.7, 0.2), target, lo, hi, 0.1).tolist() == [0.5, 0.77, 0.5]   # then across
@@ -205,7 +205,7 @@ def test_detour_reference_goes_round_the_wall():
     assert detour_reference((0.49, 0.6, 0.5), target, lo, hi, 0.1).tolist() == list(target)      # way clear
     assert detour_reference((0.0, 0.3, 0.2), (0.0, 0.2, 0.8), lo, hi, 0.1).tolist() == [0.0, 0.2, 0.8]
     scenario = load_scenario("obstacle", {"duration_s": 0.1, "rollouts": 16, "guide.clearance_m": 0.1,
-                                          "integral.gain": 0.0})
+                                          "integral.gain": 0.0, "obstacle.margin_m": 0.0})
     with GoldenEngine(scenario.array_config()) as engine:
         flight = fly(scenario, engine, progress=False)
     assert np.array_equal(flight.references_m[0], detour_reference((0, 0, 0), target, lo, hi, 0.1))
@@ -250,8 +250,9 @@ def test_shipped_scenarios_load():
     lo, hi = obstacle.obstacle
     assert all(a <= 0.25 <= b for a, b in zip(lo, hi))            # on the straight path
     params = obstacle.cost_params()
-    assert np.allclose(params.box_lo, np.array(lo) - VEHICLE.radius_m)
-    assert np.allclose(params.box_hi, np.array(hi) + VEHICLE.radius_m)
+    inflate = VEHICLE.radius_m + obstacle["obstacle.margin_m"]
+    assert np.allclose(params.box_lo, np.array(lo) - inflate)
+    assert np.allclose(params.box_hi, np.array(hi) + inflate)
     assert params.to_vector().shape == (Quadrotor.params.size,)
     assert obstacle.array_config().horizon == 25 and obstacle.array_config().max_rollouts >= 200
 
@@ -263,7 +264,8 @@ def test_shipped_scenarios_load():
     ("weighting", "max", "weighting"), ("target", [1.0, 2.0], "target"), ("obstacle.lo", [0.3, 0.0, 0.0], "obstacle.lo"),
     ("obstacle.penalty", -1.0, "obstacle.penalty"), ("array.stage_size", 7, "array.stage_size"),
     ("timing.compute_latency_s", 0.0005, "timing.compute_latency_s"), ("no_such_field", 1, "no_such_field"),
-    ("cost.position", "x", "cost.position"), ("seed", True, "seed"),
+    ("cost.position", "x", "cost.position"), ("seed", True, "seed"), ("smoothing.window", 4, "smoothing.window"),
+    ("smoothing.window", 0, "smoothing.window"), ("smoothing.order", 9, "smoothing.order"),
 ])
 def test_bad_scenario_values_name_the_field(key, value, field):
     with pytest.raises(ValueError, match=field.replace(".", r"\.")):

@@ -63,12 +63,12 @@ class MppiRecorder:
 
 def test_onchip_averaging_flies_on_the_chips_u_star(monkeypatch, tmp_path):
     """A 1 s reach flight, N = 200: every step's u* is bitwise an independent GoldenEngine.mppi_step of
-    the same inputs, the command is u*[0], the next nominal is u* shifted, no input is regenerated on
+    the same inputs, the command is u*[0] (smoothing off), the next nominal is u* shifted, no input is regenerated on
     the host, and the metrics and the sweep summary cope with the NaN mean and effective samples."""
     def no_regeneration(*args):
         raise AssertionError("the controller regenerated the inputs in on-chip averaging mode")
     monkeypatch.setattr(controller_module, "onchip_inputs", no_regeneration)
-    scenario = load_scenario("reach", {**ONCHIP, "duration_s": 1.0})
+    scenario = load_scenario("reach", {**ONCHIP, "duration_s": 1.0, "smoothing.window": 1})
     engine = MppiRecorder(scenario.array_config())
     flight = fly(scenario, engine, progress=False)
     assert len(engine.calls) == scenario.control_steps == 50
@@ -153,8 +153,9 @@ class HostAveragingRecorder:
 def test_host_averaging_is_unchanged(source):
     """With averaging = host (the default) the controller still averages in float64 on the host, and a
     flight is byte-identical to the one of a scenario that does not name the key."""
-    default = load_scenario("obstacle", {"sampling_source": source, "duration_s": 0.3})
-    explicit = load_scenario("obstacle", {"sampling_source": source, "duration_s": 0.3, "averaging": "host"})
+    raw = {"sampling_source": source, "duration_s": 0.3, "smoothing.window": 1}     # the average itself commanded
+    default = load_scenario("obstacle", raw)
+    explicit = load_scenario("obstacle", {**raw, "averaging": "host"})
     assert default.mppi_config() == explicit.mppi_config() and default.mppi_config().averaging == "host"
     engine = HostAveragingRecorder(default.array_config())
     flights = [fly(default, engine, progress=False), fly(explicit, GoldenEngine(explicit.array_config()), progress=False)]

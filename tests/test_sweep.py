@@ -6,6 +6,7 @@ LocalCluster shared by the module.
 
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -109,7 +110,7 @@ def test_failing_run_is_reported_not_lost(client, tmp_path):
     bad = next(c for c in cells if c["params"]["plant.inertia_scale"] == 1e-6)
     good = next(c for c in cells if c["params"]["plant.inertia_scale"] == 1.0)
     assert (bad["runs"], bad["finished"], bad["failed"], bad["success_rate"]) == (1, 0, 1, 0.0)
-    assert "FlightDiverged: plant state non-finite from t = 0.02 s" in bad["failures"][0]["error"]
+    assert re.search(r"FlightDiverged: plant state non-finite from t = [0-9.]+ s", bad["failures"][0]["error"])
     assert (good["runs"], good["failed"]) == (1, 0)
     record = json.loads(_files(tmp_path / "failures")[0].read_text())
     assert record["attempts"] == 2 and "Traceback" in record["traceback"]

@@ -31,13 +31,18 @@ __all__ = ["savitzky_golay_coefficients", "SequenceSmoother"]
 def savitzky_golay_coefficients(window, order):
     """Weights (window,) float64 of the centred least-squares fit of degree ``order``, evaluated at the centre.
 
-    ``window`` odd >= 1, 0 <= order < window (``ValueError`` naming the value otherwise). The weights
-    sum to 1 and reproduce any polynomial of degree <= order exactly.
+    ``window`` odd >= 1, order >= 0 and below the window unless the window is 1 (off: the weight 1)
+    (``ValueError`` naming the value otherwise). The weights sum to 1 and reproduce any polynomial
+    of degree <= order exactly.
     """
     if isinstance(window, bool) or not isinstance(window, (int, np.integer)) or window < 1 or window % 2 == 0:
         raise ValueError(f"smoothing window must be an odd integer >= 1 (1: off), not {window!r}")
-    if isinstance(order, bool) or not isinstance(order, (int, np.integer)) or not 0 <= order < window:
-        raise ValueError(f"smoothing order must be an integer in [0, window = {window}), not {order!r}")
+    if isinstance(order, bool) or not isinstance(order, (int, np.integer)) or order < 0:
+        raise ValueError(f"smoothing order must be an integer >= 0, not {order!r}")
+    if window == 1:
+        return np.ones(1)
+    if not order < window:
+        raise ValueError(f"smoothing order must be below the window ({window}), not {order!r}")
     offsets = np.arange(window, dtype=np.float64) - window // 2
     return np.linalg.pinv(np.vander(offsets, int(order) + 1, increasing=True))[0]
 
