@@ -14,7 +14,7 @@ from hw.fp import MAX_LATENCY
 from hw.synth import ecp5
 from hw.synth import implement as impl
 from hw.synth.estimate import F_CAP_MHZ, T_FIXED_NS, T_LEVEL_NS, xcup_fmax_estimate
-from hw.synth.nextpnr import NextpnrError, failure_from_log
+from hw.synth.nextpnr import NextpnrError, RouterWatch, failure_from_log
 
 LATENCY = min(1, MAX_LATENCY["lt"])
 JSON_KEYS = ("device", "lut4", "ff", "mult18", "alu54", "dp16kd", "lutram", "lut4_pct", "fmax_mhz", "fmax_best_mhz",
@@ -96,6 +96,15 @@ def test_bad_input_is_named_before_any_tool(tmp_path, monkeypatch, capsys):
         impl.implement("core", op="add", placer="anneal", cache_dir=tmp_path)
     assert main(["implement", "--core", "add", "--placer", "quick"]) == 2
     assert "unknown nextpnr placer 'quick'" in capsys.readouterr().err
+    for seeds in ([], [1, 1], [0], [2, True]):
+        with pytest.raises(ValueError, match="seed"):
+            impl.implement("core", op="add", seeds=seeds, cache_dir=tmp_path)
+    with pytest.raises(ValueError, match="stall limit .* not 0"):
+        impl.implement("core", op="add", stall_iterations=0, cache_dir=tmp_path)
+    assert main(["implement", "--core", "add", "--seed", "0"]) == 2
+    assert "seed must be an integer >= 1, not 0" in capsys.readouterr().err
+    assert main(["implement", "--core", "add", "--stall-iterations", "-3"]) == 2
+    assert "not -3" in capsys.readouterr().err
 
 
 def test_router_and_placer_choices_reach_nextpnr_and_keep_default_commands():
@@ -169,3 +178,73 @@ def test_ooc_port_parse_is_the_components_signature():
                     for path, member, value in component.signature.flatten(component)}
         parsed = impl.verilog_ports(to_verilog(component, name), name)
         assert len(parsed) == len(set(parsed)) and set(parsed) == expected | {("input", 1, "clk"), ("input", 1, "rst")}
+
+
+def test_router_watch_stops_a_stalled_router2_only():
+    watch = RouterWatch(stall_iterations=3)
+    line = "Info:     iter={} wires=5000 overused={} overuse={} archfail=NA"
+    assert watch("Info: Running main router loop...") is None
+    said = [watch(line.format(i, o, 2 * o)) for i, o in enumerate([900, 400, 150, 160, 155, 150], start=1)]
+    assert said[:5] == [None] * 5                   # equal to the least is no progress: stop 3 after iteration 3
+    assert "150 overused wires (iteration 3)" in said[5] and "150 at iteration 6" in said[5]
+    converging = RouterWatch(stall_iterations=2)
+    assert all(converging(line.format(i, o, o)) is None for i, o in enumerate([10, 10, 5, 5, 1, 0, 0, 0], start=1))
+
+
+FAKE_NEXTPNR = """#!{python}
+import json, sys, time
+args = sys.argv[1:]
+if "--version" in args:
+    print("fake-nextpnr 0.0"); sys.exit(0)
+seed = int(args[args.index("--seed") + 1])
+report = args[args.index("--report") + 1]
+print("Info: Device utilisation:", file=sys.stderr)
+print("Info: \t          TRELLIS_COMB:    40/83640     0%", file=sys.stderr, flush=True)
+if seed in {routed}:
+    util = {{"TRELLIS_COMB": {{"used": 40, "available": 83640}}}}
+    json.dump({{"utilization": util, "fmax": {{"clk": {{"achieved": 100.0 + seed, "constraint": 250.0}}}},
+               "critical_paths": []}}, open(report, "w"))
+    sys.exit(0)
+for i in range(1, 100000):                      # router2 that levels off at 131 overused wires, for ever
+    print(f"Info:     iter={{i}} wires=9000 overused={{max(131, 1000 - 100 * i)}} overuse=400 archfail=NA",
+          file=sys.stderr, flush=True)
+    time.sleep(0.002)
+"""
+
+
+def test_a_seed_that_does_not_route_is_reported_in_bounded_time(tmp_path, monkeypatch, capsys):
+    """A stand-in nextpnr (``MPPI_NEXTPNR_ECP5``) routes seeds 2 and 4 and stalls on the others: the
+    stalled runs are stopped after the stall limit and reported with their least overused wire
+    count; fmax is the median of the routed seeds alone; ``--seed N`` runs that seed only."""
+    import sys
+    import time
+    from hw.synth import nextpnr
+    fake = tmp_path / "nextpnr"
+    fake.write_text(FAKE_NEXTPNR.format(python=sys.executable, routed="{2, 4}"))
+    fake.chmod(0o755)
+    monkeypatch.setenv("MPPI_NEXTPNR_ECP5", str(fake))
+    nextpnr.nextpnr_binary.cache_clear()
+    nextpnr.nextpnr_version.cache_clear()
+    try:
+        kw = {"op": "lt", "latency": LATENCY, "cache_dir": tmp_path / "cache", "stall_iterations": 20}
+        start = time.monotonic()
+        result = impl.implement("core", seeds=[1, 2, 3, 4], **kw)
+        assert time.monotonic() - start < 120
+        assert result["routed_by_seed"] == {"1": False, "2": True, "3": False, "4": True}
+        assert result["routed_seeds"] == 2 and result["overused_by_seed"] == {"1": 131, "3": 131}
+        assert result["fmax_by_seed"] == {"1": None, "2": 102.0, "3": None, "4": 104.0}
+        assert result["fmax_mhz"] == 103.0 and result["fmax_best_mhz"] == 104.0 and result["lut4"] == 40
+        monkeypatch.setattr(impl, "IMPLEMENT_DIR", tmp_path)
+        from host.cli import main
+        assert main(["implement", "--core", "lt", "--latency", str(LATENCY), "--seed", "3",
+                     "--stall-iterations", "20", "--json"]) == 1              # cached: no seed routed
+        out = capsys.readouterr().out
+        printed = json.loads(out.strip().splitlines()[-1])
+        assert printed["seeds"] == [3] and printed["routed_seeds"] == 0 and printed["fmax_mhz"] is None
+        assert "3: not routed (131 overused wires)" in out and "no seed routed" in out
+        assert main(["implement", "--core", "lt", "--latency", str(LATENCY), "--seed", "4", "--stall-iterations",
+                     "20"]) == 0
+        assert "routed      1 of 1 seed(s) (4: 104.0 MHz)" in capsys.readouterr().out
+    finally:
+        nextpnr.nextpnr_binary.cache_clear()
+        nextpnr.nextpnr_version.cache_clear()

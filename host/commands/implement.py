@@ -5,9 +5,13 @@
 --stage-size --max-rollouts`` (default P=1, H=25, S=1, N=256; giving a shape without ``--unit`` means
 the array; ``--fold addsub=4,mul=4,cmp=1`` folds its datapaths). For the array the result also has
 ``cycles_per_batch_n200`` (start to the last cost of an N = 200 batch, from the static schedule) and
-``iteration_ms_n200`` (at the median fmax). ``--seeds K`` places with seeds 1..K and reports the median and best fmax. ``--json``
+``iteration_ms_n200`` (at the median fmax). ``--seeds K`` places with seeds 1..K, ``--seed N`` with seed
+N alone; the result says which seeds routed (``routed_by_seed``, ``routed_seeds``) and reports the
+median and best fmax of those. A seed whose router makes no progress for ``--stall-iterations``
+iterations is stopped and reported as not routed, with its least overused wire count. ``--json``
 prints one JSON object as the last line. Exit status 0, or 1 when the unit does not fit the device
-(the message names the resource, what it needs and what the device has) or a tool failed.
+(the message names the resource, what it needs and what the device has), no seed routed, or a tool
+failed.
 """
 
 import json
@@ -32,7 +36,12 @@ def register(sub):
     add_fold_option(what)
     p.add_argument("--device", default="ecp5-85",
                    help="ecp5-85 (LFE5U-85F, default), ecp5-45, ecp5-25, ecp5-um5g-85 (speed 8); CABGA381")
-    p.add_argument("--seeds", type=int, default=3, help="placement seeds 1..K; median and best fmax (default 3)")
+    seeds = p.add_mutually_exclusive_group()
+    seeds.add_argument("--seeds", type=int, default=3, help="placement seeds 1..K; median and best fmax of the "
+                       "routed ones (default 3)")
+    seeds.add_argument("--seed", type=int, default=None, help="one placement seed N (instead of --seeds)")
+    p.add_argument("--stall-iterations", type=int, default=None, help="router2 iterations without fewer overused "
+                   "wires after which a seed is reported as not routed (default 100)")
     p.add_argument("--freq", type=float, default=None, help="clock target for nextpnr in MHz (default 250)")
     p.add_argument("--router", default="router1", help="nextpnr router: router1 (default) or router2 (converges "
                    "faster on large designs)")
@@ -48,7 +57,7 @@ def register(sub):
 def _request(args):
     """Keyword arguments for :func:`hw.synth.implement.implement`, checked before any work."""
     from hw.synth.implement import DEFAULT_FREQ_MHZ, check_request
-    from hw.synth.nextpnr import check_placer, check_router
+    from hw.synth.nextpnr import STALL_ITERATIONS, check_placer, check_router, check_stall
     shape = {"pipelines": args.pipelines, "horizon": args.horizon, "stage_size": args.stage_size,
              "max_rollouts": args.max_rollouts}
     if args.core is not None:
@@ -78,10 +87,21 @@ def _request(args):
     freq = DEFAULT_FREQ_MHZ if args.freq is None else args.freq
     check_router(args.router)
     check_placer(args.placer)
-    _, latency = check_request(unit, args.device, args.seeds, args.core, latency, freq_mhz=freq, **shape)
-    return {"unit": unit, "device": args.device, "seeds": args.seeds, "op": args.core, "latency": latency,
+    stall = check_stall(STALL_ITERATIONS if args.stall_iterations is None else args.stall_iterations)
+    seeds = args.seeds if args.seed is None else [args.seed]
+    _, latency = check_request(unit, args.device, seeds, args.core, latency, freq_mhz=freq, **shape)
+    return {"unit": unit, "device": args.device, "seeds": seeds, "op": args.core, "latency": latency,
             "freq_mhz": freq, "use_cache": not args.no_cache, "jobs": args.jobs, "timeout_s": args.timeout,
-            "router": args.router, "placer": args.placer, **shape}
+            "router": args.router, "placer": args.placer, "stall_iterations": stall, **shape}
+
+
+def _seed_outcome(r, seed):
+    """``"93.1 MHz"``, ``"untimed"`` or ``"not routed (131 overused wires)"``."""
+    if not r["routed_by_seed"][seed]:
+        overused = r["overused_by_seed"].get(seed)
+        return "not routed" + ("" if overused is None else f" ({overused:,} overused wires)")
+    fmax = r["fmax_by_seed"][seed]
+    return "untimed" if fmax is None else f"{fmax:.1f} MHz"
 
 
 def result_lines(r):
@@ -97,13 +117,13 @@ def result_lines(r):
              f"  FF          {r['ff']:>8}   (+{r['ff_wrapper']} port registers of the out-of-context wrapper)",
              f"  MULT18X18D  {r['mult18']:>8}   ALU54B {r['alu54']}",
              f"  DP16KD      {r['dp16kd']:>8}   distributed RAM {r['lutram']}"]
+    seeds = ", ".join(f"{seed}: {_seed_outcome(r, seed)}" for seed in r["fmax_by_seed"])
+    lines.append(f"  routed      {r['routed_seeds']} of {len(r['seeds'])} seed(s) ({seeds}); {r['placer']}, {r['router']}")
     if r["fmax_mhz"] is None:
-        lines.append("  fmax        no register-to-register path timed")
+        lines.append("  fmax        " + ("no seed routed" if not r["routed_seeds"] else "no register-to-register path timed"))
     else:
-        seeds = ", ".join(f"{v:.1f}" for v in r["fmax_by_seed"].values())
-        lines.append(f"  fmax        {r['fmax_mhz']:>8.1f} MHz median of {r['seeds']} seed(s) ({seeds}), "
-                     f"best {r['fmax_best_mhz']:.1f}; target {r['target_mhz']:g}, {r.get('placer', 'heap')}, "
-                     f"{r.get('router', 'router1')}")
+        lines.append(f"  fmax        {r['fmax_mhz']:>8.1f} MHz median of the routed seeds, best {r['fmax_best_mhz']:.1f}; "
+                     f"target {r['target_mhz']:g}")
         lines.append(f"  critical    {cp.get('total_ns', 0):>8.2f} ns = {cp.get('logic_ns', 0):.2f} logic + "
                      f"{cp.get('routing_ns', 0):.2f} routing, {cp.get('from')} -> {cp.get('to')}")
     if r.get("rollout_steps_per_s"):
@@ -130,4 +150,4 @@ def run(args):
     print("\n".join(result_lines(result)))
     if args.json:
         print(json.dumps(result, sort_keys=True))
-    return 0 if result["fits"] else 1
+    return 0 if result["fits"] and result["routed_seeds"] else 1

@@ -18,8 +18,14 @@ device the unit is reported as not fitting, naming the resource and both counts,
 flat synthesis or placement; (2) ``synth_ecp5`` of the wrapped unit, flattened (:mod:`.flow`,
 family ``"ecp5"``), whose counts are checked against the device again; (3) nextpnr once per seed
 (:mod:`.nextpnr`, target ``freq_mhz``), each run cached under a key of the synthesis key (Verilog
-texts, script, Yosys version), nextpnr's version, the device, the seed and the target. fmax is the
-median over seeds (``fmax_best_mhz`` the best); resources and the critical path are the median seed's.
+texts, script, Yosys version), nextpnr's version, the device, the seed, the target and the router's
+stall limit. A seed whose router stalls (:class:`~.nextpnr.RouterWatch`: router2 never gives up on its
+own) or gives up is reported as not routed, with the least overused wire count it reached, in bounded
+time. fmax is the median over the routed seeds (``fmax_best_mhz`` the best); resources and the
+critical path are the median routed seed's.
+
+Each call writes its Verilog into a folder of its own (two runs of one shape at once do not share
+files); the netlists and results meet in the content-addressed cache.
 """
 
 import re
@@ -31,10 +37,11 @@ from pathlib import Path
 
 from . import cache, ecp5
 from .flow import SynthUnit, netlist_path, synthesize
-from .nextpnr import NextpnrError, check_placer, check_router, nextpnr_command, nextpnr_version, read_report, run_nextpnr
+from .nextpnr import (STALL_ITERATIONS, NextpnrError, Unroutable, check_placer, check_router, check_stall,
+                      nextpnr_command, nextpnr_version, read_report, run_nextpnr)
 
-__all__ = ["UNITS", "DEFAULT_FREQ_MHZ", "IMPLEMENT_DIR", "check_request", "unit_verilog", "ooc_wrapper", "verilog_ports",
-           "implement_design", "implement"]
+__all__ = ["UNITS", "DEFAULT_FREQ_MHZ", "IMPLEMENT_DIR", "check_request", "seed_list", "unit_verilog", "ooc_wrapper",
+           "verilog_ports", "implement_design", "implement"]
 
 #: What can be implemented (``--core``, or ``--unit`` for the others).
 UNITS = ("core", "rollout", "terminal", "stage", "pipeline", "array")
@@ -53,6 +60,16 @@ def _positive(name, value):
     return value
 
 
+def seed_list(seeds):
+    """The placement seeds of a request: an integer K means seeds 1 .. K, a sequence the seeds it names
+    (integers >= 1, no repeats); ``ValueError`` naming the bad value."""
+    if isinstance(seeds, (list, tuple)):
+        if not seeds or len(set(seeds)) != len(seeds):
+            raise ValueError(f"seeds must be distinct integers >= 1, not {list(seeds)!r}")
+        return tuple(_positive("A seed", s) for s in seeds)
+    return tuple(range(1, _positive("Number of seeds", seeds) + 1))
+
+
 def check_request(unit, device, seeds, op=None, latency=None, pipelines=1, horizon=25, stage_size=1,
                   max_rollouts=256, model="quadrotor", freq_mhz=DEFAULT_FREQ_MHZ, fold=None):
     """Check everything about a request before any Verilog, Yosys or nextpnr work.
@@ -66,7 +83,7 @@ def check_request(unit, device, seeds, op=None, latency=None, pipelines=1, horiz
     if unit not in UNITS:
         raise ValueError(f"Unknown unit {unit!r}; expected one of {', '.join(UNITS)}")
     device = ecp5.get_device(device)
-    _positive("Number of seeds", seeds)
+    seed_list(seeds)
     if isinstance(freq_mhz, bool) or not isinstance(freq_mhz, (int, float)) or not freq_mhz > 0:
         raise ValueError(f"Clock target must be a frequency > 0 MHz, not {freq_mhz!r}")
     if unit == "core":
@@ -200,17 +217,21 @@ def _not_fitting(name, device, problems, source, start, extra):
 
 def implement_design(files, top, device="ecp5-85", seeds=3, freq_mhz=DEFAULT_FREQ_MHZ, cache_dir=None,
                      use_cache=True, rollout_steps_per_cycle=None, jobs=2, timeout_s=None, router="router1",
-                     placer="heap"):
-    """Implement module ``top`` of ``files`` on ``device``: see the module docstring (``router``, ``placer``:
-    nextpnr's, :data:`hw.synth.nextpnr.ROUTERS`, :data:`hw.synth.nextpnr.PLACERS`).
+                     placer="heap", stall_iterations=STALL_ITERATIONS):
+    """Implement module ``top`` of ``files`` on ``device``: see the module docstring (``seeds``: see
+    :func:`seed_list`; ``router``, ``placer``: nextpnr's, :data:`hw.synth.nextpnr.ROUTERS`,
+    :data:`hw.synth.nextpnr.PLACERS`; ``stall_iterations``: :class:`hw.synth.nextpnr.RouterWatch`).
 
     Returns
     -------
     dict
         ``device``, ``part``, ``unit_top``, ``fits``; when it fits: ``lut4``, ``ff`` (the unit's),
         ``ff_wrapper``, ``mult18``, ``alu54``, ``dp16kd``, ``lutram`` (placed, nextpnr's report),
-        ``lut4_pct`` / ``ff_pct`` / ``mult18_pct`` / ``dp16kd_pct``, ``fmax_mhz`` (median over seeds),
-        ``fmax_best_mhz``, ``fmax_by_seed``, ``target_mhz``, ``critical_path``, ``yosys`` (the
+        ``lut4_pct`` / ``ff_pct`` / ``mult18_pct`` / ``dp16kd_pct``, ``fmax_mhz`` (median over the
+        routed seeds; ``None`` when none routed), ``fmax_best_mhz``, ``fmax_by_seed`` (``None`` for a
+        seed that did not route), ``seeds`` (the list), ``routed_by_seed`` (seed -> bool),
+        ``routed_seeds`` (how many), ``overused_by_seed`` (seed -> least overused wires, for the
+        seeds that did not route), ``target_mhz``, ``critical_path``, ``yosys`` (the
         pre-placement counts), ``pnr_seconds`` (per seed, of the run that produced it),
         ``synth_seconds``, ``cached``, ``seconds`` (this call), ``rollout_steps_per_cycle`` and
         ``rollout_steps_per_s``, ``tool``; when it does not: ``message``, ``fit_problems`` and the Yosys
@@ -218,7 +239,8 @@ def implement_design(files, top, device="ecp5-85", seeds=3, freq_mhz=DEFAULT_FRE
     """
     start = time.monotonic()
     device = ecp5.get_device(device)
-    _positive("Number of seeds", seeds)
+    seeds = seed_list(seeds)
+    check_stall(stall_iterations)
     cache_dir = Path(cache_dir or IMPLEMENT_DIR / "cache")
     files = tuple(Path(f) for f in files)
     extra = {"rollout_steps_per_cycle": rollout_steps_per_cycle, "rollout_steps_per_s": None}
@@ -246,15 +268,16 @@ def implement_design(files, top, device="ecp5-85", seeds=3, freq_mhz=DEFAULT_FRE
     import json
     n_wrap = wrapper_ffs(json.loads(netlist.read_text()), wrapper)
     runs = []
-    for seed in range(1, seeds + 1):
+    for k, seed in enumerate(seeds):
         runs.append(_place_and_route(netlist, key, device, seed, freq_mhz, cache_dir, use_cache, timeout_s,
-                                     f"{top} on {device.name}, seed {seed}/{seeds}", router, placer))
+                                     f"{top} on {device.name}, seed {seed} ({k + 1}/{len(seeds)})", router, placer,
+                                     stall_iterations))
         if isinstance(runs[-1], list):  # nextpnr's own "does not fit"
             return _not_fitting(top, device, runs[-1], "nextpnr-ecp5", start, {**extra, "yosys": _counts(synth)})
-    fmaxes = [r["fmax_mhz"] for r in runs]
-    timed = [r for r in runs if r["fmax_mhz"] is not None]
-    median = statistics.median(fmaxes) if timed and len(timed) == len(runs) else None
-    pick = sorted(timed, key=lambda r: r["fmax_mhz"])[(len(timed) - 1) // 2] if timed else runs[0]
+    routed = [r for r in runs if r["routed"]]
+    timed = [r for r in routed if r["fmax_mhz"] is not None]
+    median = statistics.median(r["fmax_mhz"] for r in timed) if timed and len(timed) == len(routed) else None
+    pick = sorted(timed, key=lambda r: r["fmax_mhz"])[(len(timed) - 1) // 2] if timed else (routed or runs)[0]
     used = dict(pick["used"])
     used["ff_wrapper"], used["ff"] = n_wrap, used["ff"] - n_wrap
     steps_per_s = median * 1e6 * rollout_steps_per_cycle if median and rollout_steps_per_cycle else None
@@ -263,7 +286,10 @@ def implement_design(files, top, device="ecp5-85", seeds=3, freq_mhz=DEFAULT_FRE
         "fits": True, **used, **ecp5.percentages(used, device),
         "fmax_mhz": round(median, 2) if median else None,
         "fmax_best_mhz": round(max(r["fmax_mhz"] for r in timed), 2) if timed else None,
-        "fmax_by_seed": {str(r["seed"]): r["fmax_mhz"] for r in runs}, "seeds": seeds,
+        "fmax_by_seed": {str(r["seed"]): r["fmax_mhz"] for r in runs}, "seeds": list(seeds),
+        "routed_by_seed": {str(r["seed"]): r["routed"] for r in runs}, "routed_seeds": len(routed),
+        "overused_by_seed": {str(r["seed"]): r["overused_wires"] for r in runs if not r["routed"]},
+        "stall_iterations": stall_iterations,
         "target_mhz": freq_mhz, "router": router, "placer": placer, "critical_path": pick["critical_path"], "critical_path_seed": pick["seed"],
         "yosys": _counts(synth), "synth_seconds": round(synth["units"][0]["timings_s"]["yosys_wall"], 3),
         "pnr_seconds": [r["pnr_seconds"] for r in runs], "cached": synth["cached"] and all(r["cached"] for r in runs),
@@ -281,28 +307,46 @@ def _counts(synth):
 
 
 def _place_and_route(netlist, synth_key, device, seed, freq_mhz, cache_dir, use_cache, timeout_s, label,
-                     router="router1", placer="heap"):
-    """One nextpnr run (or its cache entry): a dict, or a list of (resource, needed, available) if it does not fit."""
+                     router="router1", placer="heap", stall_iterations=STALL_ITERATIONS):
+    """One nextpnr run (or its cache entry): a dict (``routed`` false, with ``overused_wires`` and
+    ``message``, when the router stalled or gave up), or a list of (resource, needed, available) if it
+    does not fit."""
     command = " ".join(nextpnr_command("{netlist}", device, seed, freq_mhz, router=router, placer=placer))
-    key = cache.cache_key([synth_key], "nextpnr-ecp5", command, nextpnr_version())
+    key = cache.cache_key([synth_key], "nextpnr-ecp5", f"{command} (stall {stall_iterations})", nextpnr_version())
     hit = cache.load(key, cache_dir) if use_cache else None
     if hit is not None:
-        _progress(f"{label}: {_mhz(hit['fmax_mhz'])} (cached; nextpnr took {hit['pnr_seconds']:.1f} s)")
+        _progress(f"{label}: {_outcome(hit)} (cached; nextpnr took {hit['pnr_seconds']:.1f} s)")
         return {**hit, "cached": True}
     _progress(f"{label}: nextpnr-ecp5 placing and routing")
     with tempfile.TemporaryDirectory(prefix="mppi-pnr-") as tmp:
         try:
-            report, wall = run_nextpnr(netlist, device, seed, freq_mhz, tmp, timeout_s, router, placer)
+            report, wall = run_nextpnr(netlist, device, seed, freq_mhz, tmp, timeout_s, router, placer,
+                                       stall_iterations)
+        except Unroutable as error:
+            used = {k: error.utilisation.get(b, (0, 0))[0] for k, b in ecp5.NEXTPNR_BUCKET.items()}
+            result = {"routed": False, "seed": seed, "fmax_mhz": None, "used": used, "critical_path": None,
+                      "overused_wires": error.overused_wires, "router_iterations": error.iterations,
+                      "message": str(error), "pnr_seconds": error.seconds, "key": key}
+            cache.store(key, result, cache_dir)
+            _progress(f"{label}: {_outcome(result)}")
+            return {**result, "cached": False}
         except NextpnrError as error:
             over = [(k, error.utilisation[b][0], error.utilisation[b][1]) for k, b in ecp5.NEXTPNR_BUCKET.items()
                     if b in error.utilisation and error.utilisation[b][0] > error.utilisation[b][1]]
             if over:
                 return over
             raise
-    result = {**read_report(report), "seed": seed, "pnr_seconds": round(wall, 3), "key": key}
+    result = {**read_report(report), "routed": True, "overused_wires": 0, "seed": seed, "pnr_seconds": round(wall, 3),
+              "key": key}
     cache.store(key, result, cache_dir)
-    _progress(f"{label}: {_mhz(result['fmax_mhz'])} in {wall:.1f} s")
+    _progress(f"{label}: {_outcome(result)} in {wall:.1f} s")
     return {**result, "cached": False}
+
+
+def _outcome(run):
+    if not run.get("routed", True):
+        return f"not routed ({run['message']})"
+    return _mhz(run["fmax_mhz"])
 
 
 #: The batch of the iteration-time figures of an implemented array (``cycles_per_batch_n200``).
@@ -323,22 +367,28 @@ def iteration_figures(cfg, fmax_mhz, n=ITERATION_ROLLOUTS):
 
 def implement(unit, device="ecp5-85", seeds=3, op=None, latency=None, pipelines=1, horizon=25, stage_size=1,
               max_rollouts=256, model="quadrotor", freq_mhz=DEFAULT_FREQ_MHZ, cache_dir=None, verilog_dir=None,
-              use_cache=True, jobs=2, timeout_s=None, fold=None, router="router1", placer="heap"):
+              use_cache=True, jobs=2, timeout_s=None, fold=None, router="router1", placer="heap",
+              stall_iterations=STALL_ITERATIONS):
     """Check the request (:func:`check_request`), write the unit's Verilog, implement it (:func:`implement_design`).
 
-    The result also carries ``unit``, and ``op`` / ``latency`` for a core or the shape
-    (``pipelines``, ``horizon``, ``stage_size``, ``max_rollouts``, ``model``, ``fold``: the budget as
-    text or ``None``) otherwise; for the array, :func:`iteration_figures` at the median fmax.
+    The Verilog goes to ``verilog_dir`` when given, else to a folder of this call's own under
+    ``build/implement`` (removed at the end). The result also carries ``unit``, and ``op`` /
+    ``latency`` for a core or the shape (``pipelines``, ``horizon``, ``stage_size``, ``max_rollouts``,
+    ``model``, ``fold``: the budget as text or ``None``) otherwise; for the array,
+    :func:`iteration_figures` at the median fmax.
     """
     check_router(router)
     check_placer(placer)
+    check_stall(stall_iterations)
     device, latency = check_request(unit, device, seeds, op, latency, pipelines, horizon, stage_size, max_rollouts,
                                     model, freq_mhz, fold)
     shape = {"pipelines": pipelines, "horizon": horizon, "stage_size": stage_size, "max_rollouts": max_rollouts,
              "model": model}
-    files, top, steps = unit_verilog(unit, verilog_dir or IMPLEMENT_DIR / "verilog", op, latency, **shape, fold=fold)
-    result = implement_design(files, top, device, seeds, freq_mhz, cache_dir, use_cache, steps, jobs, timeout_s,
-                              router, placer)
+    IMPLEMENT_DIR.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(prefix="verilog-", dir=IMPLEMENT_DIR) as own:
+        files, top, steps = unit_verilog(unit, verilog_dir or own, op, latency, **shape, fold=fold)
+        result = implement_design(files, top, device, seeds, freq_mhz, cache_dir, use_cache, steps, jobs, timeout_s,
+                                  router, placer, stall_iterations)
     what = {"op": op, "latency": latency} if unit == "core" else {**shape, "fold": None if fold is None else str(fold)}
     if unit == "array":
         from hw.config import ArrayConfig

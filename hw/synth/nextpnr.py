@@ -20,12 +20,19 @@ from importlib import metadata
 from pathlib import Path
 
 from .ecp5 import NEXTPNR_BUCKET, RESOURCE_NAMES, get_device
-from .yosys import find_tool, run_bounded
+from .yosys import find_tool, run_watched
 
-__all__ = ["ROUTERS", "check_router", "PLACERS", "check_placer", "nextpnr_binary", "nextpnr_version", "nextpnr_command", "run_nextpnr", "read_report",
-           "critical_path_summary", "failure_from_log", "NextpnrError"]
+__all__ = ["ROUTERS", "check_router", "PLACERS", "check_placer", "nextpnr_binary", "nextpnr_version", "nextpnr_command",
+           "run_nextpnr", "read_report", "critical_path_summary", "failure_from_log", "NextpnrError", "Unroutable",
+           "RouterWatch", "STALL_ITERATIONS", "check_stall"]
 
 _UTIL_LINE = re.compile(r"^Info:\s+(\w+):\s+(\d+)/\s*(\d+)\s+\d+%")
+_ROUTER2_ITER = re.compile(r"\biter=(\d+) wires=(\d+) overused=(\d+)")
+
+#: Router2 iterations without a new least count of overused wires after which a run is stopped as
+#: unroutable. router2 itself never gives up (it loops while any net fails): on the (4, 4, 1) quadrotor
+#: array, seeds that did not route levelled off between 131 and 4,952 overused wires and stayed there.
+STALL_ITERATIONS = 100
 
 
 class NextpnrError(RuntimeError):
@@ -34,6 +41,50 @@ class NextpnrError(RuntimeError):
     def __init__(self, message, utilisation=None):
         super().__init__(message)
         self.utilisation = utilisation or {}
+
+
+class Unroutable(NextpnrError):
+    """The router did not find a legal route: router2 stalled (:class:`RouterWatch`) or router1 gave up.
+
+    ``overused_wires``: the least count of overused wires router2 reached (``None`` for router1),
+    ``iterations``: the router2 iterations run, ``seconds``: the run's wall time.
+    """
+
+    def __init__(self, message, utilisation=None, overused_wires=None, iterations=None, seconds=None):
+        super().__init__(message, utilisation)
+        self.overused_wires, self.iterations, self.seconds = overused_wires, iterations, seconds
+
+
+def check_stall(stall_iterations):
+    """``stall_iterations`` if it is an integer >= 1, else ``ValueError`` naming it."""
+    if isinstance(stall_iterations, bool) or not isinstance(stall_iterations, int) or stall_iterations < 1:
+        raise ValueError(f"router stall limit must be an integer number of iterations >= 1, not {stall_iterations!r}")
+    return stall_iterations
+
+
+class RouterWatch:
+    """Reads nextpnr's log lines as they come and says when router2 has stalled.
+
+    router2 logs ``iter=I wires=W overused=O overuse=...`` after every iteration; a run whose least O
+    has not fallen for ``stall_iterations`` iterations is stopped (:data:`STALL_ITERATIONS` by default).
+    """
+
+    def __init__(self, stall_iterations=STALL_ITERATIONS):
+        self.stall_iterations = check_stall(stall_iterations)
+        self.best, self.best_iteration, self.iteration, self.overused = None, 0, 0, None
+
+    def __call__(self, line):
+        """``None`` to go on, or the reason to stop."""
+        m = _ROUTER2_ITER.search(line)
+        if not m:
+            return None
+        self.iteration, self.overused = int(m.group(1)), int(m.group(3))
+        if self.best is None or self.overused < self.best:
+            self.best, self.best_iteration = self.overused, self.iteration
+        if self.overused and self.iteration - self.best_iteration >= self.stall_iterations:
+            return (f"router2 stalled: no fewer than {self.best:,} overused wires (iteration {self.best_iteration}) "
+                    f"in the {self.stall_iterations} iterations since; {self.overused:,} at iteration {self.iteration}")
+        return None
 
 
 @lru_cache(maxsize=None)
@@ -89,13 +140,14 @@ def nextpnr_command(netlist, device, seed, freq_mhz, report="report.json", log="
 
     ``--timing-allow-fail``: a clock below the target is a result to report, not an error. The
     router and placer are named only when they are not nextpnr's defaults, so a default run's
-    command (and cache key) carries no ``--router`` or ``--placer``.
+    command (and cache key) carries no ``--router`` or ``--placer``. Not ``-q``: the log streams
+    on stderr, where :class:`RouterWatch` reads the router's progress (the ``-l`` file is buffered).
     """
     device = get_device(device)
     chosen = [] if check_placer(placer) == "heap" else ["--placer", placer]
     chosen += [] if check_router(router) == "router1" else ["--router", router]
     return [*device.nextpnr_args(), "--json", str(netlist), "--out-of-context", "--freq", f"{freq_mhz:g}",
-            "--seed", str(seed), *chosen, "--timing-allow-fail", "--threads", "1", "--report", report, "-q", "-l", log]
+            "--seed", str(seed), *chosen, "--timing-allow-fail", "--threads", "1", "--report", report, "-l", log]
 
 
 def failure_from_log(lines):
@@ -109,33 +161,40 @@ def failure_from_log(lines):
     return error, util
 
 
-def run_nextpnr(netlist, device, seed, freq_mhz, workdir, timeout_s=None, router="router1", placer="heap"):
+def run_nextpnr(netlist, device, seed, freq_mhz, workdir, timeout_s=None, router="router1", placer="heap",
+                stall_iterations=STALL_ITERATIONS):
     """Place and route one netlist (a Yosys JSON file, copied into ``workdir``); return ``(report, wall seconds)``.
 
     Raises
     ------
+    Unroutable
+        router2 stalled for ``stall_iterations`` iterations (the run is stopped there), or router1
+        gave up (nextpnr's "Routing design failed").
     NextpnrError
-        nextpnr exited with an error (its ``ERROR:`` line and utilisation in the message), or ran
-        past its time limit.
+        nextpnr exited with another error (its ``ERROR:`` line and utilisation in the message), or
+        ran past its time limit.
     """
     import json
     import time
     workdir = Path(workdir)
     shutil.copyfile(netlist, workdir / "netlist.json")  # YoWASP tools see only their working folder
     cmd = [nextpnr_binary(), *nextpnr_command("netlist.json", device, seed, freq_mhz, router=router, placer=placer)]
+    watch = RouterWatch(stall_iterations)
     start = time.monotonic()
     try:
-        proc = run_bounded(cmd, workdir, "nextpnr-ecp5", timeout_s)
+        returncode, output, stalled = run_watched(cmd, workdir, "nextpnr-ecp5", watch, timeout_s)
     except RuntimeError as error:
         raise NextpnrError(str(error)) from None
     wall = time.monotonic() - start
-    log = workdir / "nextpnr.log"
-    lines = log.read_text(errors="replace").splitlines() if log.exists() else []
+    lines = output.splitlines()
+    error, util = failure_from_log(lines)
+    if stalled or (error and "Routing design failed" in error):
+        raise Unroutable(f"seed {seed} did not route: {stalled or error}", util, watch.best, watch.iteration,
+                         round(wall, 3))
     report = workdir / "report.json"
-    if proc.returncode != 0 or not report.exists():
-        error, util = failure_from_log(lines + (proc.stdout + proc.stderr).splitlines())
-        tail = "\n".join((lines or (proc.stdout + proc.stderr).splitlines())[-15:])
-        raise NextpnrError(f"nextpnr-ecp5 failed (exit {proc.returncode}): {error or 'no ERROR line'}\n{tail}", util)
+    if returncode != 0 or not report.exists():
+        tail = "\n".join(lines[-15:])
+        raise NextpnrError(f"nextpnr-ecp5 failed (exit {returncode}): {error or 'no ERROR line'}\n{tail}", util)
     return json.loads(report.read_text()), wall
 
 

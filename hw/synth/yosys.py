@@ -23,7 +23,7 @@ from functools import lru_cache
 from importlib import metadata
 from pathlib import Path
 
-__all__ = ["find_tool", "yosys_binary", "yosys_version", "run_yosys", "step_times", "run_bounded", "tool_limits"]
+__all__ = ["find_tool", "yosys_binary", "yosys_version", "run_yosys", "step_times", "run_bounded", "run_watched", "tool_limits"]
 
 _TIMESTAMP = re.compile(r"^\[(\d+\.\d+)\] ?(.*)$")
 _HEADER = re.compile(r"^(\d+(?:\.\d+)*)\. Executing (.+?)(?: pass)?(?: \(.*\))?\.?$")
@@ -83,6 +83,26 @@ def tool_limits():
     return timeout, int(memory * 2**30)
 
 
+def _child_limits(timeout, memory):
+    """The ``preexec_fn`` of a tool process: its memory bound, and the bounds that hold if this Python
+    is killed (its timeout then never fires): a CPU-time limit of twice the wall limit (the tools run
+    one thread; their WebAssembly runtime compiles on a few), and, on Linux, death with its parent."""
+    def limit():
+        resource.setrlimit(resource.RLIMIT_DATA, (memory, memory))
+        cpu = int(2 * timeout) + 60
+        resource.setrlimit(resource.RLIMIT_CPU, (cpu, cpu))
+        if sys.platform.startswith("linux"):
+            import ctypes
+            import signal
+            ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL)     # PR_SET_PDEATHSIG
+    return limit
+
+
+def _past_limit(what, timeout, cwd):
+    return RuntimeError(f"{what} ran past its time limit of {timeout:.0f} s in {cwd} "
+                        "(set MPPI_TOOL_TIMEOUT_S to allow more)")
+
+
 def run_bounded(cmd, cwd, what, timeout_s=None):
     """Run ``cmd`` in ``cwd`` under :func:`tool_limits` (``timeout_s`` overrides the time limit).
 
@@ -91,25 +111,53 @@ def run_bounded(cmd, cwd, what, timeout_s=None):
     """
     timeout, memory = tool_limits()
     timeout = timeout if timeout_s is None else timeout_s
-
-    def limit():
-        """In the child: its memory bound, and the bounds that hold if this Python is killed (its
-        timeout then never fires): a CPU-time limit of twice the wall limit (the tools run one
-        thread; their WebAssembly runtime compiles on a few), and, on Linux, death with its parent."""
-        resource.setrlimit(resource.RLIMIT_DATA, (memory, memory))
-        cpu = int(2 * timeout) + 60
-        resource.setrlimit(resource.RLIMIT_CPU, (cpu, cpu))
-        if sys.platform.startswith("linux"):
-            import ctypes
-            import signal
-            ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL)     # PR_SET_PDEATHSIG
-
     try:
         return subprocess.run(cmd, cwd=cwd, capture_output=True, text=True, check=False, timeout=timeout,
-                              preexec_fn=limit)
+                              preexec_fn=_child_limits(timeout, memory))
     except subprocess.TimeoutExpired:
-        raise RuntimeError(f"{what} ran past its time limit of {timeout:.0f} s in {cwd} "
-                           "(set MPPI_TOOL_TIMEOUT_S to allow more)") from None
+        raise _past_limit(what, timeout, cwd) from None
+
+
+def run_watched(cmd, cwd, what, watch, timeout_s=None):
+    """Run ``cmd`` as :func:`run_bounded` does, handing each line of its output (stdout and stderr
+    merged) to ``watch(line)`` as it comes; when ``watch`` returns a reason (a string) the process is
+    killed there.
+
+    Returns ``(returncode, output text, reason or None)``; raises ``RuntimeError`` naming ``what``
+    and the limit when the time runs out.
+    """
+    import queue
+    import threading
+    timeout, memory = tool_limits()
+    timeout = timeout if timeout_s is None else timeout_s
+    proc = subprocess.Popen(cmd, cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                            errors="replace", preexec_fn=_child_limits(timeout, memory))
+    lines, seen, reason = queue.Queue(), [], None
+
+    def pump():
+        for line in proc.stdout:
+            lines.put(line)
+        lines.put(None)
+
+    threading.Thread(target=pump, daemon=True).start()
+    deadline = time.monotonic() + timeout
+    try:
+        while True:
+            try:
+                line = lines.get(timeout=max(0.0, deadline - time.monotonic()))
+            except queue.Empty:
+                raise _past_limit(what, timeout, cwd) from None
+            if line is None:
+                break
+            seen.append(line)
+            reason = watch(line)
+            if reason:
+                break
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        proc.wait()
+    return proc.returncode, "".join(seen), reason
 
 
 def run_yosys(script, workdir, log_name="yosys.log"):
