@@ -341,12 +341,34 @@ def test_report_stage_fold(capsys):
     assert main(["report-stage", "--model", "double_integrator", "--fold", "addsub=1,mul=1"]) == 0
     text = capsys.readouterr().out
     assert "rollout stage folded onto addsub 1, mul 1, cmp 0 units" in text and "II 22 cycles (bound 22)" in text
+    assert "operand ports by values selected" in text and "operand ports by producers reached" in text
     assert main(["report-stage", "--fold", "addsub=1,mul=1"]) != 0            # the quadrotor compares
     assert "0 'cmp' units but the graph has 6" in capsys.readouterr().err
     assert main(["report-stage", "--model", "double_integrator", "--fold", "addsub=1@4,mul=1@6"]) == 0
     assert "'add': 4, 'sub': 4, 'mul': 6" in capsys.readouterr().out
     assert main(["report-stage", "--fold", "addsub=1@11,mul=1,cmp=1"]) != 0
     assert "addsub units must be an integer from 0 to 10, not 11" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("units", [(1, 1, 1), (4, 4, 1), (5, 5, 1)])
+def test_port_source_histograms_count_the_producers_of_every_read(units):
+    """The producers each operand port reaches, recomputed from the graph and the schedule alone: the
+    unit (or input, logic, constant) of every argument a unit reads on that operand."""
+    graph = trace_stages(Quadrotor())[0]
+    dp = FoldedDatapath(graph, dict(zip(("addsub", "mul", "cmp"), units)))
+    s, nodes = dp.schedule, graph.nodes
+    expected = {}
+    for node in nodes:
+        if s.unit[node.index] is not None:
+            for k, a in enumerate(node.args):
+                where_from = s.unit[a] or {"input": "input", "const": "const"}.get(nodes[a].op, "logic")
+                expected.setdefault((*s.unit[node.index], k), set()).add(where_from)
+    got = dp.port_sources()
+    assert {port: producers for port, (_, producers) in got.items()} == {p: len(v) for p, v in expected.items()}
+    assert all(values >= producers for values, producers in got.values())
+    report = dp.report()
+    assert sum(report["producers_per_port"].values()) == sum(report["values_per_port"].values()) == len(expected)
+    assert sum(n * c for n, c in report["values_per_port"].items()) == sum(v for v, _ in got.values())
 
 
 @pytest.mark.parametrize("units", [(1, 1, 1), (3, 2, 2)])

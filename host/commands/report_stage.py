@@ -2,7 +2,9 @@
 
 With ``--fold addsub=4,mul=4,cmp=1`` the stages are folded onto that budget of shared units instead
 (:class:`hw.dataflow.FoldedDatapath`): the report gives the initiation interval II next to its bound,
-the interleave depth and the multiplexer, select-table and storage bits.
+the interleave depth, the multiplexer, select-table and storage bits, and two histograms of the
+operand ports: by the values each multiplexer selects among, and by the producers (units, inputs,
+logic, constants) those values come from.
 """
 
 import json
@@ -51,6 +53,9 @@ def run(args):
                   f"interleave {rep['interleave']} sets")
             print(f"  operand muxes {rep['mux_bits']} bits, selects {rep['select_bits']} bits, "
                   f"storage {rep['storage_bits']} bits, core latencies {rep['core_latencies']}")
+            hist = lambda h: ", ".join(f"{n}: {ports}" for n, ports in h.items())
+            print(f"  operand ports by values selected    {hist(rep['values_per_port'])}")
+            print(f"  operand ports by producers reached  {hist(rep['producers_per_port'])}")
             continue
         print(f"{args.model} {stage} stage: {cores} float cores ({ops})")
         print(f"  latency {rep['latency_cycles']} cycles, balancing registers {rep['balance_register_bits']} bits, "

@@ -76,6 +76,12 @@ __all__ = ["FoldedDatapath", "MUX_LANES"]
 MUX_LANES = 4
 
 
+def _histogram(counts):
+    """count -> how many times it occurs, in increasing count."""
+    counts = list(counts)
+    return {c: counts.count(c) for c in sorted(set(counts))}
+
+
 class FoldedDatapath(wiring.Component):
     """A traced graph folded onto a budget of shared units (see the module docstring).
 
@@ -203,6 +209,25 @@ class FoldedDatapath(wiring.Component):
         return {key: reader if reader != "out" and reader[0] != "logic" else self.schedule.unit[producer]
                 for key in self.chains for producer, reader in [key]}
 
+    def port_sources(self):
+        """Per operand port (kind, unit, operand) with any source: ``(values, producers)``, the stored or
+        live values its multiplexer selects among, and the distinct places they come from (a unit
+        ``(kind, u)``, ``"input"``, ``"logic"`` or ``"const"``): the producers' results travel to
+        the port, one 32-bit bus each, and the values are what the port's multiplexer is wide."""
+        nodes, s = self.graph.nodes, self.schedule
+        out = {}
+        for port, (srcs, _) in self.operand_ports.items():
+            if not srcs:
+                continue
+            producers = set()
+            for key, _ in srcs:
+                node = key if isinstance(key, int) else key[0]
+                unit = s.unit[node]
+                producers.add(unit if unit is not None else
+                              {"input": "input", "const": "const"}.get(nodes[node].op, "logic"))
+            out[port] = (len(srcs), len(producers))
+        return out
+
     def _cmp_ops(self):
         return [op for op in UNIT_KINDS["cmp"] if op in self.graph.op_counts()]
 
@@ -211,7 +236,9 @@ class FoldedDatapath(wiring.Component):
         return {"ops": self.graph.op_counts(), "budget": dict(self.schedule.budget), "ii": self.ii,
                 "ii_bound": self.ii_bound, "latency_cycles": self.latency, "interleave": self.interleave,
                 "units_used": dict(self.units_used), "mux_bits": self.mux_bits, "select_bits": self.select_bits, "storage_bits": self.storage_bits,
-                "core_latencies": dict(self.latencies), "nan_guarded_outputs": len(self.nan_guarded_outputs)}
+                "core_latencies": dict(self.latencies), "nan_guarded_outputs": len(self.nan_guarded_outputs),
+                "values_per_port": _histogram(v for v, _ in self.port_sources().values()),
+                "producers_per_port": _histogram(p for _, p in self.port_sources().values())}
 
     # -- hardware --------------------------------------------------------------------------------
 
