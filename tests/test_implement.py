@@ -217,7 +217,6 @@ def test_a_seed_that_does_not_route_is_reported_in_bounded_time(tmp_path, monkey
     stalled runs are stopped after the stall limit and reported with their least overused wire
     count; fmax is the median of the routed seeds alone; ``--seed N`` runs that seed only."""
     import sys
-    import time
     from hw.synth import nextpnr
     fake = tmp_path / "nextpnr"
     fake.write_text(FAKE_NEXTPNR.format(python=sys.executable, routed="{2, 4}"))
@@ -227,9 +226,10 @@ def test_a_seed_that_does_not_route_is_reported_in_bounded_time(tmp_path, monkey
     nextpnr.nextpnr_version.cache_clear()
     try:
         kw = {"op": "lt", "latency": LATENCY, "cache_dir": tmp_path / "cache", "stall_iterations": 20}
-        start = time.monotonic()
         result = impl.implement("core", seeds=[1, 2, 3, 4], **kw)
-        assert time.monotonic() - start < 120
+        for seed in ("1", "3"):         # 131 first at iteration 9: stopped 20 iterations later, not at 99,999
+            assert "131 overused wires (iteration 9)" in result["unrouted_reasons"][seed]
+            assert "131 at iteration 29" in result["unrouted_reasons"][seed]
         assert result["routed_by_seed"] == {"1": False, "2": True, "3": False, "4": True}
         assert result["routed_seeds"] == 2 and result["overused_by_seed"] == {"1": 131, "3": 131}
         assert result["fmax_by_seed"] == {"1": None, "2": 102.0, "3": None, "4": 104.0}

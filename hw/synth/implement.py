@@ -231,7 +231,7 @@ def implement_design(files, top, device="ecp5-85", seeds=3, freq_mhz=DEFAULT_FRE
         routed seeds; ``None`` when none routed), ``fmax_best_mhz``, ``fmax_by_seed`` (``None`` for a
         seed that did not route), ``seeds`` (the list), ``routed_by_seed`` (seed -> bool),
         ``routed_seeds`` (how many), ``overused_by_seed`` (seed -> least overused wires, for the
-        seeds that did not route), ``target_mhz``, ``critical_path``, ``yosys`` (the
+        seeds that did not route) and ``unrouted_reasons`` (seed -> why it stopped), ``target_mhz``, ``critical_path``, ``yosys`` (the
         pre-placement counts), ``pnr_seconds`` (per seed, of the run that produced it),
         ``synth_seconds``, ``cached``, ``seconds`` (this call), ``rollout_steps_per_cycle`` and
         ``rollout_steps_per_s``, ``tool``; when it does not: ``message``, ``fit_problems`` and the Yosys
@@ -289,6 +289,7 @@ def implement_design(files, top, device="ecp5-85", seeds=3, freq_mhz=DEFAULT_FRE
         "fmax_by_seed": {str(r["seed"]): r["fmax_mhz"] for r in runs}, "seeds": list(seeds),
         "routed_by_seed": {str(r["seed"]): r["routed"] for r in runs}, "routed_seeds": len(routed),
         "overused_by_seed": {str(r["seed"]): r["overused_wires"] for r in runs if not r["routed"]},
+        "unrouted_reasons": {str(r["seed"]): r["message"] for r in runs if not r["routed"]},
         "stall_iterations": stall_iterations,
         "target_mhz": freq_mhz, "router": router, "placer": placer, "critical_path": pick["critical_path"], "critical_path_seed": pick["seed"],
         "yosys": _counts(synth), "synth_seconds": round(synth["units"][0]["timings_s"]["yosys_wall"], 3),
