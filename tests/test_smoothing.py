@@ -4,10 +4,10 @@ import numpy as np
 import pytest
 
 from host.closed_loop import fly
-from host.engines import GoldenEngine
 from host.mppi import (CostParams, MPPIConfig, MPPIController, SequenceSmoother, rollout_weights,
                        savitzky_golay_coefficients, weighted_sequence)
 from host.scenario import load_scenario
+from test_onchip_averaging_host import HostAveragingRecorder
 
 
 @pytest.mark.parametrize("window, order", [(1, 0), (5, 0), (5, 2), (9, 2), (9, 3), (13, 4)])
@@ -101,18 +101,6 @@ def test_controller_commands_the_smoothed_sequence_and_chatters_less():
     assert np.all(tv(smooth) < 0.6 * tv(rough))
 
 
-class _Recorder:
-    """The golden engine, keeping every batch's inputs and costs."""
-
-    def __init__(self, cfg):
-        self.cfg, self.golden, self.batches = cfg, GoldenEngine(cfg), []
-
-    def costs(self, x0, u_seq, params):
-        j = self.golden.costs(x0, u_seq, params)
-        self.batches.append((u_seq, j))
-        return j
-
-
 def test_shipped_obstacle_flight_commands_the_filtered_average():
     """The obstacle scenario's own filter: every command is the Savitzky-Golay weights over the
     commands applied before it and the batch's float64 median-weighted average (recomputed here
@@ -120,7 +108,7 @@ def test_shipped_obstacle_flight_commands_the_filtered_average():
     scenario = load_scenario("obstacle", {"duration_s": 0.2, "rollouts": 32})
     window, order = scenario["smoothing.window"], scenario["smoothing.order"]
     assert window > 1
-    engine = _Recorder(scenario.array_config())
+    engine = HostAveragingRecorder(scenario.array_config())       # keeps every batch's inputs and costs
     flight = fly(scenario, engine, progress=False)
     c, half = savitzky_golay_coefficients(window, order), window // 2
     applied = [flight.initial_command] * half + list(flight.commands)
