@@ -100,13 +100,13 @@ def test_onchip_inputs_refuse_bad_arguments():
 
 def test_controller_samples_on_chip_and_averages_the_reconstructed_inputs():
     """The on-chip controller sends the nominal and SamplingParams (batch = control step), and its
-    average is made of exactly the inputs onchip_inputs reconstructs; bad keys are refused."""
+    average (smoothing off) is made of exactly the inputs onchip_inputs reconstructs; bad keys are refused."""
     from host.closed_loop import open_engine
     from host.mppi import MPPIConfig, MPPIController, rollout_weights, weighted_sequence
     from host.scenario import load_scenario, parse_overrides
 
     scenario = load_scenario("reach", parse_overrides(["rollouts=16", "horizon=6", "array.stage_size=3",
-                                                       "sampling_source=onchip"]))
+                                                       "sampling_source=onchip", "smoothing.window=1"]))
     cfg = scenario.array_config()
     assert cfg.sampling == "onchip" and scenario.mppi_config().sampling_source == "onchip"
 
