@@ -31,7 +31,8 @@ _ROUTER2_ITER = re.compile(r"\biter=(\d+) wires=(\d+) overused=(\d+)")
 
 #: Router2 iterations without a new least count of overused wires after which a run is stopped as
 #: unroutable. router2 itself never gives up (it loops while any net fails): on the (4, 4, 1) quadrotor
-#: array, seeds that did not route levelled off between 131 and 4,952 overused wires and stayed there.
+#: array, seeds that did not route levelled off between 131 and 4,952 overused wires and stayed there,
+#: or reached their least count early and climbed (2,402 at iteration 15, 10,683 at 41).
 STALL_ITERATIONS = 100
 
 
