@@ -19,7 +19,7 @@ horizon see round a wall. With a = 0 (the default) the draws are the white ones,
 The noise is drawn in float64 from the caller's seeded :class:`numpy.random.Generator`, added to the
 nominal, clipped to [u_min, u_max] and only then cast to float32: the engine never sees an input the
 actuators could not apply, and the averaged command (a convex combination of feasible inputs) is
-feasible too.
+feasible too (the smoothing filter after it, :mod:`host.mppi.smoothing`, is not a convex combination).
 """
 
 import numpy as np

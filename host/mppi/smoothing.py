@@ -18,7 +18,10 @@ explores the hover badly); a step u_nom + 0.6 (u* - u_nom) 279 N, 4/4 (0.3 diver
 randomized obstacle from 7/10 to 10/10.
 
 The filter runs on the host in float64 on the bits the engine returned, so two engines that return
-identical u* (or identical costs) still fly byte-identical flights.
+identical u* (or identical costs) still fly byte-identical flights. Its weights are partly negative,
+so unlike the average it can leave the actuator limits by a fraction of a window's swing; the plant
+clips what it applies and the samples are clipped before any rollout (the shipped flights command
+2.2-12.2 N of the 0-24 N thrust range and at most 0.09 of the +-1 N m torques).
 """
 
 from collections import deque
