@@ -22,8 +22,7 @@ from hw.kernel.quadrotor import QuadrotorParams
 from hw.mppi.weights import WEIGHTINGS as CHIP_WEIGHTINGS, check_weighting
 
 from .mppi import (AVERAGING_MODES, CostParams, DisturbanceObserver, MPPIConfig, ReferenceIntegrator, SAMPLING_MODES,
-                   WEIGHTINGS)
-from .mppi.smoothing import savitzky_golay_coefficients
+                   WEIGHTINGS, savitzky_golay_coefficients)
 from .plant import PlantConfig
 
 __all__ = ["FIELDS", "field_default", "Scenario", "load_scenario", "parse_overrides", "scenario_path", "SCENARIO_DIR"]

@@ -233,12 +233,13 @@ class FoldedDatapath(wiring.Component):
 
     def report(self):
         """Fold figures: a dict, printable as is."""
+        sources = self.port_sources().values()
         return {"ops": self.graph.op_counts(), "budget": dict(self.schedule.budget), "ii": self.ii,
                 "ii_bound": self.ii_bound, "latency_cycles": self.latency, "interleave": self.interleave,
                 "units_used": dict(self.units_used), "mux_bits": self.mux_bits, "select_bits": self.select_bits, "storage_bits": self.storage_bits,
                 "core_latencies": dict(self.latencies), "nan_guarded_outputs": len(self.nan_guarded_outputs),
-                "values_per_port": _histogram(v for v, _ in self.port_sources().values()),
-                "producers_per_port": _histogram(p for _, p in self.port_sources().values())}
+                "values_per_port": _histogram(v for v, _ in sources),
+                "producers_per_port": _histogram(p for _, p in sources)}
 
     # -- hardware --------------------------------------------------------------------------------
 

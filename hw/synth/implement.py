@@ -33,6 +33,7 @@ import statistics
 import sys
 import tempfile
 import time
+from contextlib import nullcontext
 from pathlib import Path
 
 from . import cache, ecp5
@@ -345,7 +346,7 @@ def _place_and_route(netlist, synth_key, device, seed, freq_mhz, cache_dir, use_
 
 
 def _outcome(run):
-    if not run.get("routed", True):
+    if not run["routed"]:
         return f"not routed ({run['message']})"
     return _mhz(run["fmax_mhz"])
 
@@ -385,9 +386,11 @@ def implement(unit, device="ecp5-85", seeds=3, op=None, latency=None, pipelines=
                                     model, freq_mhz, fold)
     shape = {"pipelines": pipelines, "horizon": horizon, "stage_size": stage_size, "max_rollouts": max_rollouts,
              "model": model}
-    IMPLEMENT_DIR.mkdir(parents=True, exist_ok=True)
-    with tempfile.TemporaryDirectory(prefix="verilog-", dir=IMPLEMENT_DIR) as own:
-        files, top, steps = unit_verilog(unit, verilog_dir or own, op, latency, **shape, fold=fold)
+    if verilog_dir is None:
+        IMPLEMENT_DIR.mkdir(parents=True, exist_ok=True)
+    own = verilog_dir is None
+    with tempfile.TemporaryDirectory(prefix="verilog-", dir=IMPLEMENT_DIR) if own else nullcontext(verilog_dir) as out_dir:
+        files, top, steps = unit_verilog(unit, out_dir, op, latency, **shape, fold=fold)
         result = implement_design(files, top, device, seeds, freq_mhz, cache_dir, use_cache, steps, jobs, timeout_s,
                                   router, placer, stall_iterations)
     what = {"op": op, "latency": latency} if unit == "core" else {**shape, "fold": None if fold is None else str(fold)}
